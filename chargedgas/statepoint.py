@@ -13,10 +13,20 @@ particle the charge q = √(Γ d m T) (d = m = 1), then
    contact statistics; without it the residual O(Δt²) energy error per collision makes T drift
    by tens of percent over thousands of collisions per particle) in chunks sized for ~100
    collisions each, until the collision estimator's relative standard error is
-   ≤ ``target_error`` (at least ``MIN_PRODUCTION_CHUNKS`` chunks) or the wall-time cap is hit;
+   ≤ ``target_error`` (at least ``MIN_PRODUCTION_CHUNKS`` chunks) or a cap is hit;
 3. reports the three estimators of g(d⁺) (:mod:`chargedgas.dynamics.estimators`), Γ from the
    mean measured temperature, the energy drift and fluctuation of E_kin + E_Coulomb − (work
    done by the thermostat), i.e. of the integrator itself.
+
+Caps.  The run's length is set in simulated units so that the same seed gives the same result
+on any machine: equilibration stops after at most ``EQ_MAX_TIME`` time units t_unit =
+max(d/√T, 1/ω_p) (longest seen in the full preset: 47), production after at most
+``max_collisions`` collisions (default ``PRODUCTION_COLLISION_FACTOR``/target_error²: the
+collision estimator's relative error is ≈ √(κ/N_coll) with a statistical inefficiency κ
+between 0.7 and 2.1 over the full preset, so the default is a ≥ 10× margin).  The wall-time
+cap ``max_wall_seconds`` stays as a safety net only; a run it ends is machine dependent and is
+marked ``capped_by = "wall"`` (``"collisions"`` / ``"equilibration_time"`` for the
+deterministic caps, ``None`` when the target was reached).
 """
 
 from __future__ import annotations
@@ -39,6 +49,10 @@ MIN_PRODUCTION_CHUNKS = 16
 #: Bussi relaxation time in production (time units d √(m/T))
 PRODUCTION_TAU = 0.5
 COLLISIONS_PER_CHUNK = 100.0
+#: cap of the equilibration, in units of t_unit = max(d/√T, 1/ω_p)
+EQ_MAX_TIME = 200.0
+#: default production cap: this many / target_error² collisions
+PRODUCTION_COLLISION_FACTOR = 20.0
 
 
 @dataclass
@@ -143,11 +157,12 @@ def equilibration_time_unit(packing_fraction: float, charge: float, temperature:
 
 
 def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: float,
-                seed: int = 0) -> bool:
+                seed: int = 0, max_time: float | None = None) -> bool:
     """Bussi thermostat at ``temperature`` (τ = 10 outer steps) in chunks of
     max(t_unit, 20 outer steps) until the Coulomb energy has relaxed (see module docstring;
     uncharged: after EQ_MIN_TIME·t_unit), then microcanonical from the window's mean total
-    energy.  Returns whether the criterion was met within ``max_wall_seconds``."""
+    energy.  Returns whether the criterion was met within ``max_time`` (simulated; default
+    ``EQ_MAX_TIME``·t_unit) and ``max_wall_seconds``."""
     wall0 = _walltime.perf_counter()
     state = dyn.state
     t_unit = equilibration_time_unit(state.packing_fraction, dyn.charge, temperature)
@@ -155,6 +170,7 @@ def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: floa
     dyn.thermostat = BussiThermostat(temperature, tau=10.0 * outer, seed=int(seed) + 7919)
     chunk = max(t_unit, 20 * outer)
     t_start = state.time
+    t_max = EQ_MAX_TIME * t_unit if max_time is None else float(max_time)
     means: list[float] = []
     kin_means: list[float] = []
     settled = False
@@ -166,7 +182,7 @@ def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: floa
                 and (not dyn.charged or _trend_settled(np.array(means[-EQ_WINDOW:])))):
             settled = True
             break
-        if _walltime.perf_counter() - wall0 > max_wall_seconds:
+        if state.time - t_start >= t_max or _walltime.perf_counter() - wall0 > max_wall_seconds:
             break
     dyn.thermostat = None
     # start the microcanonical run at the canonical mean total energy of the settled window
@@ -191,12 +207,16 @@ def run_state_point(
     ewald_accuracy: float = 1e-4,
     mts: bool | None = None,
     progress: bool = False,
+    max_collisions: int | None = None,
 ) -> StatePointResult:
     """Equilibrium contact value of charged elastic hard spheres at (ν, Γ) (module docstring).
 
     ``coupling`` Γ = q²/(d m T) is the target at T = 1; the reported ``coupling`` uses the mean
     measured temperature.  ``target_error`` is the relative standard error of the collision
-    estimator at which production stops; ``max_wall_seconds`` caps the whole run.
+    estimator at which production stops; ``max_collisions`` (default
+    ``PRODUCTION_COLLISION_FACTOR``/target_error²) caps production reproducibly and
+    ``max_wall_seconds`` caps the whole run as a machine-dependent safety net (module
+    docstring, "Caps").
     """
     nu = _check("packing_fraction", packing_fraction, 0.0, 0.49, lo_open=True)
     gamma = _check("coupling", coupling, 0.0)
@@ -206,6 +226,12 @@ def run_state_point(
         raise ValueError(f"seed must be an integer, got {seed!r}")
     target_error = _check("target_error", target_error, 0.0, lo_open=True)
     max_wall = _check("max_wall_seconds", max_wall_seconds, 0.0, lo_open=True)
+    if max_collisions is None:
+        max_collisions = math.ceil(PRODUCTION_COLLISION_FACTOR / target_error ** 2)
+    if isinstance(max_collisions, bool) or int(max_collisions) != max_collisions \
+            or max_collisions < 1:
+        raise ValueError(f"max_collisions must be an integer ≥ 1 or None, got {max_collisions!r}")
+    max_collisions = int(max_collisions)
     wall0 = _walltime.perf_counter()
     n_particles = int(n_particles)
     temperature = 1.0
@@ -224,6 +250,10 @@ def run_state_point(
     if bar is not None:
         bar.set_postfix_str("equilibrating")
     settled = equilibrate(dyn, temperature, 0.4 * max_wall, seed=int(seed))
+    eq_capped_by = None
+    if not settled:
+        eq_capped_by = ("wall" if _walltime.perf_counter() - wall0 > 0.4 * max_wall
+                        else "equilibration_time")
     t_eq = state.time
     outer = dyn.time_step * dyn.mts_ratio
 
@@ -240,8 +270,11 @@ def run_state_point(
     e_start = dyn.total_energy
     est = None
     reached = False
+    capped_by = None
+    n_coll = 0
     while True:
         chunks.append(dyn.advance(state.time + prod_chunk))
+        n_coll += int(chunks[-1].collisions)
         if len(chunks) >= MIN_PRODUCTION_CHUNKS:
             est = contact_estimates(chunks, n_particles, state.volume, q)
             g, err = est["g_contact_collisions"], est["g_contact_collisions_error"]
@@ -252,7 +285,11 @@ def run_state_point(
             if rel <= target_error:
                 reached = True
                 break
+        if n_coll >= max_collisions:
+            capped_by = "collisions"
+            break
         if _walltime.perf_counter() - wall0 > max_wall:
+            capped_by = "wall"
             break
     if bar is not None:
         bar.close()
@@ -297,4 +334,7 @@ def run_state_point(
         reached_target=reached,
         production_chunks=len(chunks),
     )
+    if capped_by is None:
+        capped_by = eq_capped_by
+    result.extra.update(capped_by=capped_by, max_collisions=max_collisions)
     return result

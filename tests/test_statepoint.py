@@ -93,6 +93,24 @@ def test_bad_input():
         run_state_point(0.1, 1.0, target_error=0.0)
     with pytest.raises(ValueError, match="time_step"):
         run_state_point(0.1, 1.0, n_particles=32, time_step=-0.1)
+    with pytest.raises(ValueError, match="max_collisions"):
+        run_state_point(0.1, 1.0, n_particles=32, max_collisions=0)
+
+
+def test_collision_cap_is_reproducible():
+    """A run ended by the (simulated) collision cap, not by the wall clock, is the same
+    number for the same seed; the cap overshoots by less than one production chunk
+    (~COLLISIONS_PER_CHUNK collisions)."""
+    from chargedgas.statepoint import COLLISIONS_PER_CHUNK
+
+    runs = [run_state_point(0.15, 2.0, n_particles=80, seed=11, target_error=1e-3,
+                            max_collisions=1200, max_wall_seconds=600).to_dict()
+            for _ in range(2)]
+    for d in runs:
+        assert d["capped_by"] == "collisions" and not d["reached_target"]
+        assert 1200 <= d["collisions"] < 1200 + 3 * COLLISIONS_PER_CHUNK
+    a, b = ({k: v for k, v in d.items() if k != "wall_seconds"} for d in runs)
+    assert a == b
 
 
 @pytest.mark.slow
