@@ -271,6 +271,13 @@ def test_rescale_velocities_reschedules():
         eng.advance(max_collisions=1)
         assert eng.time - t0 == pytest.approx(dt, rel=1e-9, abs=1e-11)
         assert sorted(eng.last_collision) == [i, j]
+    # a gas with a net drift: only the peculiar velocities are scaled, the momentum is kept
+    vel = eng.velocities() + np.array([0.3, -0.2, 0.1])
+    eng.set_velocities(vel)
+    p0, t0 = eng.state.masses @ vel, eng.temperature()
+    eng.rescale_velocities(0.5)
+    assert np.allclose(eng.state.masses @ eng.velocities(), p0, rtol=0, atol=1e-12)
+    assert eng.temperature() == pytest.approx(0.25 * t0, rel=1e-12)
     v = np.zeros_like(eng.vel)
     v[:, 0] = 1.0
     eng.set_velocities(v)  # all parallel: nothing collides any more

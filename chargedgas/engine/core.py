@@ -358,11 +358,15 @@ class HardSphereEngine:
         self._rebuild_all()
 
     def rescale_velocities(self, factor: float) -> None:
-        """Multiply all velocities by ``factor`` > 0 and reschedule every event."""
+        """Scale the peculiar velocities, v → v_cm + factor·(v − v_cm), and reschedule every
+        event.  The centre-of-mass velocity v_cm = Σ m v / Σ m (the total momentum) is kept,
+        so the temperature (which is measured about v_cm) scales by factor²."""
         factor = float(factor)
         if not (math.isfinite(factor) and factor > 0.0):
             raise ValueError(f"factor must be a finite number > 0, got {factor}")
-        self.set_velocities(self.velocities() * factor)
+        # Σ m v is independent of the internal (cell) ordering, so internal arrays suffice
+        vcm = (self.mass[:, None] * self.vel).sum(axis=0) / self.mass.sum()
+        self.set_velocities(vcm + (self.velocities() - vcm) * factor)
 
     # --- checkpoints -------------------------------------------------------------------------
     def get_checkpoint(self) -> dict:
