@@ -109,10 +109,12 @@ def plot_f_nu(fit: Mapping, ax=None, hnc_couplings=(2.0, 8.0), hnc: bool = True)
     ax.plot(x, (1 - a * np.cbrt(x)) ** 2, "C2--", label=f"(1 − a ν^⅓)², a = {a:.3f}")
     ax.plot(x, f_barrier(x), "C3-.", label="paper: c0 = 2.40, c1 = 1.44")
     if hnc and fits.hnc_available():
-        for g, ls in zip(hnc_couplings, (":", (0, (1, 3))), strict=False):
+        # one colour and marker per Γ, so the two HNC curves are told apart in print
+        styles = (("C4", ":", "v"), ("C6", (0, (5, 2, 1, 2)), "^"))
+        for g, (col, ls, mk) in zip(hnc_couplings, styles, strict=False):
             xs = np.geomspace(0.005, x.max(), 9)
-            ax.plot(xs, fits.f_hnc_points(xs, np.full_like(xs, g)), color="C4", ls=ls,
-                    label=f"HNC, Γ = {g:g}")
+            ax.plot(xs, fits.f_hnc_points(xs, np.full_like(xs, g)), color=col, ls=ls,
+                    marker=mk, ms=3, label=f"HNC, Γ = {g:g}")
     try:
         from chargedgas.theory import ocp
 
