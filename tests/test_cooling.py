@@ -6,6 +6,7 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 
 from chargedgas import theory
@@ -106,3 +107,88 @@ def test_loss_ratio_to_one_percent():
     assert diff < 0.01
     for s in (r0, r1):
         assert abs(s["loss_ratio"] - SONINE) <= 3 * s["loss_ratio_error"]
+
+
+# --- windows close on collisions or simulated time; the wall cap is checked inside ------------
+WALL_KW = dict(n_particles=150, packing_fraction=0.1, restitution=0.9, coupling=0.5, seed=11)
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k != "wall_seconds"} for r in rows]
+
+
+def test_windows_close_on_collisions():
+    r = run_cooling(duration=12.0, window_collisions=0.5, **WALL_KW)
+    target = 0.5 * 0.5 * 150
+    coll = r.column("collisions")
+    # every window but the one cut by `duration` holds at least the target; it overshoots by
+    # at most the collisions of one sub-chunk's last outer step (a few at N = 150)
+    assert np.all(coll[:-1] >= target)
+    assert np.all(coll[:-1] < target + 40), coll
+    assert r.summary["stop_reason"] == "duration reached"
+
+
+def test_window_time_closes_windows_when_collisions_are_rare():
+    r = run_cooling(duration=6.0, window_collisions=1e6, window_time=1.5, **WALL_KW)
+    dur = r.column("duration")
+    h_outer = r.column("time_step").max() * 10  # ≥ an outer step (MTS ratio ≤ 10 here)
+    # each window closes at the first outer step past 1.5; the last one is cut by `duration`
+    assert np.all(dur[:-1] >= 1.5 - 1e-9) and np.all(dur <= 1.5 + h_outer), dur
+    assert dur.sum() == pytest.approx(6.0, rel=1e-12) and len(dur) == 4
+
+
+def test_wall_cap_is_checked_inside_a_window():
+    """A window that would need a huge simulated time (window_collisions far beyond what
+    `duration` holds) is ended by the wall cap within about one sub-chunk.  The old code
+    fixed the window's span in advance and checked the cap only between windows, so this
+    run took the whole `duration` (many times the cap)."""
+    run_cooling(duration=0.5, **WALL_KW)  # JIT warm-up outside the timed run
+    cap = 2.0
+    r = run_cooling(duration=400.0, window_collisions=1e6, max_wall_seconds=cap, **WALL_KW)
+    assert r.summary["stop_reason"].startswith("wall-time cap")
+    assert r.summary["windows"] == 0  # the unfinished window is dropped, not truncated
+    # margin: one sub-chunk (≤ 50 outer steps, ≪ 1 s at N = 150) plus set-up on a loaded
+    # machine
+    assert r.summary["wall_seconds"] < cap + 3.0, r.summary
+
+
+def test_wall_cap_never_changes_finished_windows():
+    """Same seed → same windows: a run stopped by the wall cap holds an exact prefix of the
+    uncapped run's windows (bit for bit, apart from their wall times)."""
+    full = run_cooling(duration=30.0, window_collisions=0.5, **WALL_KW)
+    eq = full.summary["equilibration_wall_seconds"]
+    cut = run_cooling(duration=30.0, window_collisions=0.5,
+                      max_wall_seconds=eq + 0.5 * (full.summary["wall_seconds"] - eq),
+                      **WALL_KW)
+    assert 0 < len(cut.windows) <= len(full.windows)
+    assert _strip(cut.windows) == _strip(full.windows[:len(cut.windows)])
+
+
+def test_window_writer_streams_rows(tmp_path):
+    from chargedgas.cooling import WindowWriter
+
+    w = WindowWriter(tmp_path)
+    seen = []
+    r = run_cooling(duration=4.0, window_collisions=0.5,
+                    on_window=lambda row: (w(row), seen.append(row["time"])), **WALL_KW)
+    w.close()
+    with (tmp_path / "cooling.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(r.windows) == len(seen) > 1
+    assert [float(x["time"]) for x in rows] == pytest.approx(seen, rel=1e-15)
+
+
+def test_flow_fraction_of_homogeneous_and_sheared_velocities():
+    from chargedgas.cooling import flow_fraction
+
+    rng = np.random.default_rng(3)
+    n, box = 20000, 10.0
+    pos = rng.uniform(0, box, (n, 3))
+    vel = rng.normal(size=(n, 3))
+    m = np.ones(n)
+    # homogeneous: 26 cell means of ~n/27 particles each carry ≈ 26/(n − 1) of E_kin
+    # (tolerance: the estimate is a χ² with 78 degrees of freedom, relative σ = √(2/78) ≈ 16 %)
+    assert flow_fraction(pos, vel, m, box) == pytest.approx(26 / (n - 1), rel=0.5)
+    # a shear flow of amplitude 1 (E_flow/E_kin ≈ (1/4)/(3/2 + 1/4) before binning)
+    vel[:, 0] += np.sin(2 * np.pi * pos[:, 1] / box)
+    assert flow_fraction(pos, vel, m, box) > 0.08

@@ -31,22 +31,40 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="TC-model contact duration t_c ≥ 0 (0: off)")
     p.add_argument("--window-collisions", type=float, default=0.5,
                    help="collisions per particle per window (> 0)")
+    p.add_argument("--window-time", type=float, default=None,
+                   help="also close a window after this much simulated time (> 0; for runs "
+                   "where collisions become rare)")
     p.add_argument("--time-step", type=float, default=None,
                    help="force a fixed inner time step (> 0; default: the rule of "
                    "docs/dynamics.md)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
-    p.add_argument("--max-wall-seconds", type=float, default=3600.0, help="wall-time cap")
+    p.add_argument("--max-wall-seconds", type=float, default=3600.0,
+                   help="wall-time cap (checked inside windows; it ends the run, the finished "
+                   "windows are kept)")
     p.add_argument("--out", default="cooling", help="output directory (created)")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     return p
 
 
 def main(args) -> int:
-    from chargedgas.cooling import run_cooling
+    from chargedgas.cooling import WindowWriter, run_cooling
 
     if args.stop_coupling is None and args.duration is None:
         raise ValueError("give --stop-coupling and/or --duration")
-    result = run_cooling(
+    # cooling.csv grows window by window, so a run that is stopped keeps what it finished
+    writer = WindowWriter(args.out)
+    try:
+        result = _run(run_cooling, args, writer)
+    finally:
+        writer.close()
+    csv_path, json_path = result.write(args.out)
+    summary = dict(result.summary, csv=str(csv_path), json=str(json_path))
+    print(json.dumps(summary), file=sys.stdout)
+    return 0
+
+
+def _run(run_cooling, args, writer):
+    return run_cooling(
         n_particles=args.particles,
         packing_fraction=args.packing_fraction,
         restitution=args.restitution,
@@ -56,11 +74,9 @@ def main(args) -> int:
         seed=args.seed,
         contact_duration=args.contact_duration,
         window_collisions=args.window_collisions,
+        window_time=args.window_time,
         time_step=args.time_step,
         max_wall_seconds=args.max_wall_seconds,
         progress=not args.quiet,
+        on_window=writer,
     )
-    csv_path, json_path = result.write(args.out)
-    summary = dict(result.summary, csv=str(csv_path), json=str(json_path))
-    print(json.dumps(summary), file=sys.stdout)
-    return 0
