@@ -332,3 +332,33 @@ def test_compare_runs_of_independent_repeats():
     assert c["n_pairs"] == 400
     assert abs(c["chi2"] - 400) < 3.5 * np.sqrt(800)
     assert report.compare_runs(a, a)["n_pairs"] == 0
+
+
+def test_combine_replicas_keeps_each_point_once(tmp_path):
+    """studies/combine_replicas.py: two replicas of a grid are pooled (all points, each once);
+    the same sweep given twice adds nothing; one key with two different results is an error."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "combine_replicas", HERE.parent / "studies" / "combine_replicas.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    r1 = [PointSpec(p.packing_fraction, p.coupling, n_particles=64, replica=1) for p in POINTS]
+    with ThreadPoolExecutor(2) as ex:
+        sweep.run_sweep(POINTS, tmp_path / "a", point_function=fake_point, executor=ex,
+                        progress=False)
+        sweep.run_sweep(r1, tmp_path / "b", point_function=fake_point, executor=ex,
+                        progress=False)
+    recs = mod.combined_records([tmp_path / "a", tmp_path / "b", tmp_path / "a"])
+    assert len(recs) == 2 * len(POINTS)
+    assert sorted(r["replica"] for r in recs) == [0] * len(POINTS) + [1] * len(POINTS)
+    # a clash: the same key with another value
+    f = sorted((tmp_path / "a" / "points").glob("*.json"))[0]
+    (tmp_path / "c" / "points").mkdir(parents=True)
+    doc = json.loads(f.read_text())
+    doc["result"]["g_contact_collisions"] *= 1.5
+    (tmp_path / "c" / "points" / f.name).write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="different results"):
+        mod.combined_records([tmp_path / "a", tmp_path / "c"])
+    with pytest.raises(ValueError, match="no points"):
+        mod.combined_records([tmp_path / "nothing"])

@@ -72,8 +72,12 @@ def check_table(records: Sequence[Mapping], tag: str, estimator="collisions") ->
     from chargedgas.theory import g_hs
 
     key = f"g_contact_{estimator}"
-    base = {(round(r["packing_fraction"], 6), round(r["coupling_target"], 6)): r
-            for r in records if r.get("tag") == "grid"}
+    # the reference is the grid point of the lowest replica (replica 0 when the check
+    # points were made in the same sweep), whatever the order of the records
+    base: dict = {}
+    for r in sorted((r for r in records if r.get("tag") == "grid"),
+                    key=lambda r: -int(r.get("replica", 0))):
+        base[(round(r["packing_fraction"], 6), round(r["coupling_target"], 6))] = r
 
     def barrier(r):
         g, e, gam = r[key], r[key + "_error"], r["coupling"]
