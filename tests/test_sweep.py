@@ -246,9 +246,15 @@ def test_presets():
     assert len(q) == 12 and {p.target_error for p in q} == {0.03}
     f = presets.full(auto_time_step=lambda nu, g, n: 0.01)
     grid = [p for p in f if p.tag == "grid"]
-    assert len(grid) == 8 * 7 + 5 * 2 + 2 * 6
+    assert len(grid) == 3 * 8 * 7 + 5 * 2 + 2 * 6
     assert [p.target_error for p in grid if (p.packing_fraction, p.coupling) == (0.01, 8.0)] \
-        == [0.02]
+        == [0.02] * 3
+    assert {p.replica for p in grid if p.packing_fraction <= 0.2 and p.coupling <= 8} \
+        == {0, 1, 2}
+    assert {p.replica for p in grid if p.coupling > 8} == {0}
+    assert len([p for p in presets.full(replicas=1) if p.tag == "grid"]) == 8 * 7 + 5 * 2 + 2 * 6
+    with pytest.raises(ValueError, match="replicas"):
+        presets.full(replicas=0)
     assert {p.tag for p in f} == {"grid", "finite_size", "time_step"}
     assert len({p.key for p in f}) == len(f)
 
