@@ -255,9 +255,12 @@ def test_no_overlap_and_energy_fluctuation_scales_as_dt_squared(charged_liquid):
         assert c.collisions > 30
         s.check(tolerance=1e-9)  # no overlap
         tot = np.concatenate([[e0], c.total])
-        stds.append(tot.std())
+        # the fluctuation about the straight-line fit: a residual drift (which falls faster
+        # than Δt², see test_nve_drift_*) would otherwise dominate the std at the largest step
+        t = np.concatenate([[0.0], c.times])
+        stds.append((tot - np.polyval(np.polyfit(t, tot, 1), t)).std())
     # Δt² scaling: ÷ 4 per halving, ÷ 16 over two (first order: ÷ 2 and ÷ 4).  Single halvings
-    # scatter (measured 6.0 then 3.0 here), so the two-halving ratio is the test
+    # scatter (measured 5.1 then 3.3 here), so the two-halving ratio is the test
     assert 9.0 < stds[0] / stds[2] < 28.0, stds
     assert stds[0] / stds[1] > 2.3 and stds[1] / stds[2] > 2.3, stds
 
@@ -420,10 +423,13 @@ def nve_runs():
             chunks.append(dyn.advance(s.time + 2.0))
         s.check(tolerance=1e-9)
         tot = np.concatenate([c.total for c in chunks])
+        t = np.concatenate([c.times for c in chunks])
         t_mean = np.mean(np.concatenate([c.temperature for c in chunks]))
         per_particle = 2.0 * sum(c.collisions for c in chunks) / s.n_particles
+        detrended = tot - np.polyval(np.polyfit(t, tot, 1), t)
         out[h] = {"drift": (tot[-1] - e0) / (s.n_particles * t_mean),
                   "fluct": np.std(tot) / (s.n_particles * t_mean),
+                  "fluct_detrended": np.std(detrended) / (s.n_particles * t_mean),
                   "collisions_per_particle": per_particle}
     return out
 
@@ -431,17 +437,22 @@ def nve_runs():
 def test_nve_drift_is_a_dt_squared_integration_error(nve_runs):
     (h1, a), (_, b) = sorted(nve_runs.items(), reverse=True)
     assert a["collisions_per_particle"] >= 50
-    # the residual drift is O(Δt²) (halving Δt: ÷ 4, an O(Δt) error would give ÷ 2) and small:
-    # measured −(2.5–4.5)e-4 T per collision per particle at the default Δt (docs/dynamics.md);
-    # the bound 1.5e-3 catches a regression to the uncorrected kink (≈ 4e-3)
-    assert abs(a["drift"]) / a["collisions_per_particle"] < 1.5e-3, a
-    assert 2.5 < abs(a["drift"] / b["drift"]) < 7.0, (a, b)
-    assert 2.5 < a["fluct"] / b["fluct"] < 6.5, (a, b)
+    # the residual drift is an integration error that falls at least ∝ Δt² (halving Δt: ÷ 4
+    # or more; an O(Δt) error would give ÷ 2), and small: −4.3e-5 T per collision per particle
+    # here, (−2.0 ± 0.7)e-5 over 6 starts (docs/dynamics.md).  The bound 1e-4 catches a
+    # regression to the uncorrected third-body kinks (−2.5e-4) or pair kink (≈ −4e-3)
+    assert abs(a["drift"]) / a["collisions_per_particle"] < 1e-4, a
+    assert abs(a["drift"] / b["drift"]) > 2.5, (a, b)
+    # the fluctuation about the trend falls at least ∝ Δt² (÷ 4; measured ÷ 9.4: over 50
+    # collisions per particle it holds the random walk of the per-collision errors, which
+    # are now of higher order; the short-run Δt² law is test_no_overlap_and_energy_…)
+    assert a["fluct_detrended"] / b["fluct_detrended"] > 2.5, (a, b)
 
 
-@pytest.mark.xfail(strict=True, reason="known finding: a systematic O(Δt²) drift of ≈ 4e-4 T per "
-                   "collision remains; drift/fluctuation does not shrink with Δt "
-                   "(docs/dynamics.md, 'Residual')")
+@pytest.mark.xfail(strict=True, reason="known finding: at the default Δt a residual drift of "
+                   "≈ −4e-5 T per collision per particle (3× the fluctuation after 50 collisions "
+                   "per particle) remains; at Δt/2 the criterion holds (docs/dynamics.md, "
+                   "'Residual')")
 def test_nve_no_drift_beyond_noise(nve_runs):
     for r in nve_runs.values():
         assert abs(r["drift"]) <= 2.0 * r["fluct"], r

@@ -49,6 +49,8 @@ SKIN_STEPS_MTS = 20.0
 #: contact histogram: bins of width DR from σ to σ + N_HIST·DR
 HIST_DR = 0.01
 N_HIST = 20
+#: correct the third-body kinks of a collision (kernels.stream_step); off only to measure
+THIRD_BODY_KINKS = True
 
 
 @dataclass
@@ -217,6 +219,13 @@ class ChargedDynamics:
         self._fdot = np.zeros_like(state.positions)
         self._pos_prev = state.positions.copy()
         self._h_prev = 0.0
+        # third-body kinks: isotropic Hessian of the Coulomb force not covered pair by pair
+        # (kernels.stream_step); with MTS the list carries the whole inner force
+        q_tot = float(np.sum(state.charges))
+        self._hess_iso = np.zeros(state.n_particles)
+        if self.charged and not self.mts:
+            self._hess_iso = (4.0 * math.pi * state.charges * q_tot
+                              / (3.0 * state.volume * state.masses))
         self._set_skin(self.time_step)
         self._rebuild()
         self._compute_forces_initial()
@@ -361,6 +370,8 @@ class ChargedDynamics:
         pos0 = st.positions.copy()
         r_on, r_off = self._kink_range()
         log_n = np.zeros(1, dtype=np.int64)
+        kink_dv = np.zeros_like(st.velocities)
+        tshift = np.zeros(st.n_particles)
         status = np.zeros(1, dtype=np.int64)
         t0 = _walltime.perf_counter()
         done = 0.0
@@ -373,7 +384,8 @@ class ChargedDynamics:
                 self.restitution, self.contact_duration, self.last_coll, st.time + done,
                 acc_out, pos0, done, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                 self._log_pc, self._log_dv, log_n, status, self._fdot, self._pos_prev,
-                self._h_prev)
+                self._h_prev, self._f_start, self._f_idx, kink_dv, self._hess_iso,
+                THIRD_BODY_KINKS, tshift)
             if status[0] == 0:
                 break
             done += t_stop
@@ -399,6 +411,7 @@ class ChargedDynamics:
                 K.kink_end_correction(st.velocities, masses, st.charges, st.positions, self.box,
                                       h, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                                       self._log_pc, self._log_dv, int(log_n[0]))
+            K.kick(st.velocities, kink_dv, np.ones_like(masses), 1.0)
             # backward-difference force rate for the next step's contact velocities
             self._fdot = (f_new - self._f_inner) / h
             self._pos_prev = pos0

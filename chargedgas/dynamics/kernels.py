@@ -414,6 +414,12 @@ def stream_step(
     fdot,
     pos_prev,
     h_prev,
+    f_start,
+    f_idx,
+    kink_dv,
+    hess_iso,
+    third_body,
+    tshift,
 ):
     """Fly all particles on their parabolas for local time h, processing every hard-sphere
     collision in time order with the engine's restitution/TC rule.
@@ -442,9 +448,17 @@ def stream_step(
     to v_i before the collision and logged in ``log_dv`` to be taken off again at the step end,
     so that the step's total impulse is unchanged.
 
-    Not corrected: the kinks that i's velocity jump puts into its forces from third bodies
-    k ≠ j (left to the trapezoid).  Treating them with the same piecewise-linear rule was
-    tried and did not reduce the residual energy drift (docs/dynamics.md), so it is left out.
+    Third-body kinks (``third_body``).  The velocity jump Δv_i of a collision also kinks in
+    time every other force on i: dS_i/dt jumps by −Φ_i·Δv_i, Φ_i = ∂²V/∂r_i² of all pair
+    terms except (i, j), and the trapezoid then misses the impulse Φ_i·Δv_i t_c (h − t_c)/2 —
+    an O(h²) energy error of *one sign* (its isotropic part alone gives −tr Φ_i/3 · Σ v'·Δv
+    < 0 per collision).  It is added to ``kink_dv`` (applied by the caller at the step end):
+    exactly for every pair (i, k) in the list ``f_start``/``f_idx`` (recoil −Φ_ik·Δv_i on k,
+    so momentum is conserved), and for the rest of the Coulomb force through its isotropic
+    mean, ``hess_iso``_i = (tr Φ_i^rest)/(3 m_i).  With Ewald tr Φ_i = 4π q_i Q/V exactly
+    (periodic Poisson equation with the neutralising background; a bare 1/r pair is
+    traceless), so for single stepping hess_iso = 4π q_i Q/(3 V m_i); with MTS the list holds
+    the whole short-range force and hess_iso = 0.
     ``last_coll`` (absolute times of each particle's last collision, for the TC model) and
     ``acc_out`` (see ACC_*) are updated in place.  Positions are not wrapped here.
     """
@@ -455,6 +469,13 @@ def stream_step(
     ev_cnt = np.empty(n, dtype=np.int64)
     cnt = np.zeros(n, dtype=np.int64)
     rij = np.empty(3)
+    dvi = np.empty(3)
+    dvj = np.empty(3)
+    # marks of the pairs logged in this step (per event), partners whose course changed
+    mark = np.full(n, -1, dtype=np.int64)
+    markj = np.full(n, -1, dtype=np.int64)
+    stamp = 0
+    others = np.empty(log_t.shape[0] + 2, dtype=np.int64)
     cap = log_t.shape[0]
     status[0] = 0
     _predict_all(h, pos, vel, acc, diam, box, nbr_start, nbr_idx, ev_t, ev_j)
@@ -485,41 +506,135 @@ def stream_step(
             rij[k] = _min_image(pos[i, k] - pos[j, k], box)
         qq = charges[i] * charges[j]
         tc = t_offset + t
+        n_other = 0
+        stamp += 1
         if qq != 0.0:
+            # pairs logged earlier in this step that contain i or j get a node at tc (their
+            # force stays piecewise linear when a particle collides twice in one step)
+            same = -1
+            sdi0 = 0.0
+            sdi1 = 0.0
+            sdi2 = 0.0
+            sdj0 = 0.0
+            sdj1 = 0.0
+            sdj2 = 0.0
+            for m2 in range(log_n[0]):
+                a = log_ij[m2, 0]
+                b = log_ij[m2, 1]
+                if a != i and a != j and b != i and b != j:
+                    continue
+                if (a == i and b == j) or (a == j and b == i):
+                    same = m2
+                o = -1
+                if a != i and a != j:
+                    o = a
+                elif b != i and b != j:
+                    o = b
+                if o >= 0:
+                    _advance(o, t, pos, vel, acc, tref)
+                    others[n_other] = o
+                    n_other += 1
+                    cnt[o] += 1
+                if a == i or b == i:
+                    mark[b if a == i else a] = stamp
+                if a == j or b == j:
+                    markj[b if a == j else a] = stamp
+                qab = charges[a] * charges[b]
+                px, py, pz = pair_force(_min_image(pos[a, 0] - pos[b, 0], box),
+                                        _min_image(pos[a, 1] - pos[b, 1], box),
+                                        _min_image(pos[a, 2] - pos[b, 2], box), qab, r_on, r_off)
+                dtn = tc - log_t[m2]
+                d0 = px - log_pc[m2, 0]
+                d1 = py - log_pc[m2, 1]
+                d2 = pz - log_pc[m2, 2]
+                vel[a, 0] += 0.5 * dtn * d0 / masses[a]
+                vel[a, 1] += 0.5 * dtn * d1 / masses[a]
+                vel[a, 2] += 0.5 * dtn * d2 / masses[a]
+                vel[b, 0] -= 0.5 * dtn * d0 / masses[b]
+                vel[b, 1] -= 0.5 * dtn * d1 / masses[b]
+                vel[b, 2] -= 0.5 * dtn * d2 / masses[b]
+                acc[a, 0] += d0 / masses[a]
+                acc[a, 1] += d1 / masses[a]
+                acc[a, 2] += d2 / masses[a]
+                acc[b, 0] -= d0 / masses[b]
+                acc[b, 1] -= d1 / masses[b]
+                acc[b, 2] -= d2 / masses[b]
+                log_t[m2] = tc
+                log_pc[m2, 0] = px
+                log_pc[m2, 1] = py
+                log_pc[m2, 2] = pz
+                if h_prev > 0.0 and m2 != same:
+                    # this pair's rate is not part of the smooth rest of i (or j)
+                    qx, qy, qz = pair_force(_min_image(pos_prev[a, 0] - pos_prev[b, 0], box),
+                                            _min_image(pos_prev[a, 1] - pos_prev[b, 1], box),
+                                            _min_image(pos_prev[a, 2] - pos_prev[b, 2], box),
+                                            qab, r_on, r_off)
+                    e0 = (log_p0[m2, 0] - qx) / h_prev
+                    e1 = (log_p0[m2, 1] - qy) / h_prev
+                    e2 = (log_p0[m2, 2] - qz) / h_prev
+                    if a == i:
+                        sdi0 += e0
+                        sdi1 += e1
+                        sdi2 += e2
+                    elif b == i:
+                        sdi0 -= e0
+                        sdi1 -= e1
+                        sdi2 -= e2
+                    if a == j:
+                        sdj0 += e0
+                        sdj1 += e1
+                        sdj2 += e2
+                    elif b == j:
+                        sdj0 -= e0
+                        sdj1 -= e1
+                        sdj2 -= e2
+            mark[j] = stamp
+            markj[i] = stamp
             p0x, p0y, p0z = pair_force(_min_image(pos0[i, 0] - pos0[j, 0], box),
                                        _min_image(pos0[i, 1] - pos0[j, 1], box),
                                        _min_image(pos0[i, 2] - pos0[j, 2], box), qq, r_on, r_off)
             pcx, pcy, pcz = pair_force(rij[0], rij[1], rij[2], qq, r_on, r_off)
             dp = (pcx - p0x, pcy - p0y, pcz - p0z)
-            m = log_n[0]
+            m = log_n[0] if same < 0 else same
+            if same < 0:
+                for k in range(6):
+                    log_dv[m, k] = 0.0
             if h_prev > 0.0:
                 qx, qy, qz = pair_force(_min_image(pos_prev[i, 0] - pos_prev[j, 0], box),
                                         _min_image(pos_prev[i, 1] - pos_prev[j, 1], box),
                                         _min_image(pos_prev[i, 2] - pos_prev[j, 2], box), qq,
                                         r_on, r_off)
-                pdot = ((p0x - qx) / h_prev, (p0y - qy) / h_prev, (p0z - qz) / h_prev)
-                w = 0.5 * tc * tc
+                pdot = ((p0x - qx) / h_prev - 0.0, (p0y - qy) / h_prev, (p0z - qz) / h_prev)
+                sdi = (sdi0, sdi1, sdi2)
+                sdj = (sdj0, sdj1, sdj2)
+                # the smooth rest's Ṡ t²/2 is brought up to date from the particle's last event
+                wi = 0.5 * (tc * tc - tshift[i] * tshift[i])
+                wj = 0.5 * (tc * tc - tshift[j] * tshift[j])
                 for k in range(3):
-                    log_dv[m, k] = w * (fdot[i, k] - pdot[k]) / masses[i]
-                    log_dv[m, 3 + k] = w * (fdot[j, k] + pdot[k]) / masses[j]
-            else:
-                for k in range(6):
-                    log_dv[m, k] = 0.0
-            for k in range(3):
-                vel[i, k] += 0.5 * tc * dp[k] / masses[i] + log_dv[m, k]
-                vel[j, k] += -0.5 * tc * dp[k] / masses[j] + log_dv[m, 3 + k]
-                acc[i, k] += dp[k] / masses[i]
-                acc[j, k] -= dp[k] / masses[j]
-            log_ij[m, 0] = i
-            log_ij[m, 1] = j
-            log_t[m] = tc
-            log_p0[m, 0] = p0x
-            log_p0[m, 1] = p0y
-            log_p0[m, 2] = p0z
-            log_pc[m, 0] = pcx
-            log_pc[m, 1] = pcy
-            log_pc[m, 2] = pcz
-            log_n[0] = m + 1
+                    xi = wi * (fdot[i, k] - pdot[k] - sdi[k]) / masses[i]
+                    xj = wj * (fdot[j, k] + pdot[k] - sdj[k]) / masses[j]
+                    log_dv[m, k] += xi
+                    log_dv[m, 3 + k] += xj
+                    vel[i, k] += xi
+                    vel[j, k] += xj
+            tshift[i] = tc
+            tshift[j] = tc
+            if same < 0:
+                for k in range(3):
+                    vel[i, k] += 0.5 * tc * dp[k] / masses[i]
+                    vel[j, k] += -0.5 * tc * dp[k] / masses[j]
+                    acc[i, k] += dp[k] / masses[i]
+                    acc[j, k] -= dp[k] / masses[j]
+                log_ij[m, 0] = i
+                log_ij[m, 1] = j
+                log_t[m] = tc
+                log_p0[m, 0] = p0x
+                log_p0[m, 1] = p0y
+                log_p0[m, 2] = p0z
+                log_pc[m, 0] = pcx
+                log_pc[m, 1] = pcy
+                log_pc[m, 2] = pcz
+                log_n[0] = m + 1
         e = effective_restitution(t_global + t, last_coll[i], last_coll[j], restitution,
                                   contact_duration)
         # μ u²/2 before the collision, for the per-collision loss statistics
@@ -528,7 +643,19 @@ def stream_step(
         for k in range(3):
             r2 += rij[k] * rij[k]
             un += (vel[i, k] - vel[j, k]) * rij[k]
+        for k in range(3):
+            dvi[k] = vel[i, k]
+            dvj[k] = vel[j, k]
         dissipated, virial = resolve_collision(vel, masses, i, j, rij, e)
+        if third_body and qq != 0.0 and virial > 0.0:
+            for k in range(3):
+                dvi[k] = vel[i, k] - dvi[k]
+                dvj[k] = vel[j, k] - dvj[k]
+            w = 0.5 * tc * (t_offset + h - tc)
+            _third_body_kinks(i, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
+                              f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp)
+            _third_body_kinks(j, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
+                              f_idx, r_on, r_off, dvj, kink_dv, hess_iso, markj, stamp)
         if virial > 0.0:
             mu = masses[i] * masses[j] / (masses[i] + masses[j])
             acc_out[ACC_COLLISIONS] += 1.0
@@ -551,8 +678,77 @@ def stream_step(
             ev_j[p] = j2
             ev_cnt[p] = cnt[j2] if j2 >= 0 else 0
             tree_update(tree, ev_t, p)
+        rebuild = False
+        for q in range(n_other):
+            p = others[q]
+            if _bound(p, t, h, pos, vel, acc, tref, build_pos, box) > half_skin:
+                rebuild = True
+            t2, j2 = _predict(p, t, h, pos, vel, acc, tref, diam, box, nbr_start, nbr_idx)
+            ev_t[p] = t2
+            ev_j[p] = j2
+            ev_cnt[p] = cnt[j2] if j2 >= 0 else 0
+            tree_update(tree, ev_t, p)
+        if rebuild:
+            acc_out[ACC_REBUILDS] += 1.0
+            status[0] = 1
+            t_stop = t
+            break
     synchronize(t_stop, pos, vel, acc, tref)
     return t_stop
+
+
+@njit(cache=True)
+def pair_hessian_dot(x, y, z, qq, r_on, r_off, dv):
+    """Φ·dv, Φ = ∂²φ/∂r_i² of the pair part φ = qq S(r)/r at r = (x, y, z) = r_i − r_j:
+    Φ = f'' r̂r̂ + (f'/r)(I − r̂r̂), f = qq S/r (S ≡ 1, bare Coulomb: qq (3 r̂r̂ − I)/r³)."""
+    r = math.sqrt(x * x + y * y + z * z)
+    sv, ds = switch(r, r_on, r_off)
+    d2s = 0.0
+    if r_on < r < r_off:
+        wd = r_off - r_on
+        u = (r - r_on) / wd
+        d2s = -60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (wd * wd)
+    f1 = qq * (ds / r - sv / (r * r))
+    f2 = qq * (d2s / r - 2.0 * ds / (r * r) + 2.0 * sv / (r * r * r))
+    nx = x / r
+    ny = y / r
+    nz = z / r
+    nd = nx * dv[0] + ny * dv[1] + nz * dv[2]
+    a = f2 - f1 / r
+    b = f1 / r
+    return a * nd * nx + b * dv[0], a * nd * ny + b * dv[1], a * nd * nz + b * dv[2]
+
+
+@njit(cache=True)
+def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
+                      r_on, r_off, dvp, kink_dv, hess_iso, mark, stamp):
+    """Add the missed impulse w·Φ·Δv_p (w = t_c(h − t_c)/2) of p's velocity jump Δv_p to
+    ``kink_dv``: pair by pair over p's list (recoil on each k) plus the isotropic rest
+    hess_iso_p·Δv_p (see :func:`stream_step`).  Pairs with mark[k] == stamp (logged pairs,
+    integrated piecewise linearly with a node here) are skipped."""
+    dtp = t - tref[p]
+    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
+    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
+    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    wp = w / masses[p]
+    for kk in range(f_start[p], f_start[p + 1]):
+        k = f_idx[kk]
+        if mark[k] == stamp:
+            continue
+        dtk = t - tref[k]
+        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
+        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
+        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, dvp)
+        wk = w / masses[k]
+        kink_dv[p, 0] += wp * hx
+        kink_dv[p, 1] += wp * hy
+        kink_dv[p, 2] += wp * hz
+        kink_dv[k, 0] -= wk * hx
+        kink_dv[k, 1] -= wk * hy
+        kink_dv[k, 2] -= wk * hz
+    for c in range(3):
+        kink_dv[p, c] += w * hess_iso[p] * dvp[c]
 
 
 @njit(cache=True)
