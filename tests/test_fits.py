@@ -186,7 +186,10 @@ def test_fit_study_top_level_keys():
     d = synthetic(np.random.default_rng(15))
     out = fits.fit_study(records_from(d), parameters={"preset": "synthetic"}, hnc=False)
     for k in ("c0", "c1", "constrained_a"):
-        assert set(out[k]) == {"value", "error"}
+        assert set(out[k]) == {"value", "error", "error_stat", "error_lack_of_fit"}
+        # a correct model: bootstrap and quoted errors estimate the same scatter
+        assert 0.7 < out[k]["error_stat"] / out[k]["error"] < 1.4, (k, out[k])
+    assert out["replica_scatter"] is None  # one replica only
     assert np.shape(out["covariance"]) == (2, 2)
     assert out["correlation_c0_c1"] > 0.9  # c0 and c1 are strongly correlated
     for k in ("chi2_dof", "z_score", "protocols", "systematic", "estimators", "version"):
@@ -239,3 +242,51 @@ def test_gamma_ranges_select_on_target_coupling():
     t = fits.fit_barrier_per_nu(data, gamma_max=8.0)
     assert np.all(t.n_points == len(GAMMAS))
     assert np.max(data.coupling) == 8.3
+
+
+def test_bootstrap_statistical_error_under_lack_of_fit():
+    """With a barrier that depends on Γ (as the measured one does), one f per ν does not fit
+    and the √(χ²/dof)-widened errors are dominated by the lack of fit.  The bootstrap error
+    must still give the scatter of c0, c1, a over independent data sets: 60 sets (their
+    sample std has a relative standard error 1/√118 = 9 %) against the mean bootstrap error of
+    20 of them (100 resamples each, ~2 %), so the ratio must lie within 1 ± 0.3 (3σ).  A
+    fixed-weight propagation gives 1.5–2.1 here and fails."""
+    def barrier(nu, gam):
+        return fits._f_paper(nu, gam, C0, C1) * (1.0 + 0.15 / np.sqrt(gam))
+
+    rng = np.random.default_rng(3)
+    vals, boots, quoted = [], [], []
+    for k in range(60):
+        d = synthetic(rng, barrier=barrier)
+        r = fits.run_protocol(d)
+        vals.append((r["fit"].value("c0"), r["fit"].value("c1"), r["constrained"].value("a")))
+        quoted.append(r["fit"].error("c1"))
+        if k < 20:
+            b = fits.bootstrap_errors(d, n_resamples=100, seed=k)
+            boots.append((b["c0"], b["c1"], b["constrained_a"]))
+    ratio = np.std(vals, axis=0, ddof=1) / np.mean(boots, axis=0)
+    assert np.all(np.abs(ratio - 1.0) < 0.3), ratio
+    # in this example the lack of fit dominates the quoted (widened) error of c1 (2.7× the
+    # statistical one), as in the measured data
+    assert np.mean(quoted) > 2.0 * np.mean(boots, axis=0)[1]
+    with pytest.raises(ValueError, match="n_resamples"):
+        fits.bootstrap_errors(d, n_resamples=1)
+
+
+def test_replica_scatter():
+    """Three replicas of one synthetic grid: per-replica values, their std and std/√R."""
+    rng = np.random.default_rng(5)
+    recs = []
+    for rep in range(3):
+        for r in records_from(synthetic(rng)):
+            recs.append({**r, "replica": rep})
+    out = fits.replica_scatter(recs)
+    assert out["replicas"] == [0, 1, 2]
+    for k in ("c0", "c1", "constrained_a"):
+        v = np.array(out[k]["values"])
+        assert out[k]["std"] == pytest.approx(v.std(ddof=1))
+        assert out[k]["std_of_mean"] == pytest.approx(v.std(ddof=1) / math.sqrt(3))
+    single = fits.run_protocol(fits.ContactData.from_records(
+        [r for r in recs if r["replica"] == 1], "collisions"))
+    assert out["c1"]["values"][1] == pytest.approx(single["fit"].value("c1"))
+    assert fits.replica_scatter([r for r in recs if r["replica"] == 0]) is None

@@ -272,7 +272,7 @@ def test_reproduce_writes_outputs(tmp_path, env):
                                progress=False, parameters={"preset": "quick"}, hnc=False)
     fit = json.loads((out / "fit.json").read_text())
     for k in ("c0", "c1", "constrained_a"):
-        assert set(fit[k]) == {"value", "error"}
+        assert {"value", "error", "error_stat"} <= set(fit[k])
     for k in ("covariance", "chi2_dof", "z_score", "protocols", "systematic", "version",
               "parameters", "paper"):
         assert k in fit

@@ -319,10 +319,14 @@ class BarrierTable:
     n_points: np.ndarray
     intercept: np.ndarray | None = None
     intercept_error: np.ndarray | None = None
+    #: σ_f from the input errors alone (``f_error`` is widened by √(χ²/dof) under the policy)
+    f_error_stat: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         out = {k: np.asarray(getattr(self, k)).tolist() for k in
                ("packing_fraction", "f", "f_error", "chi2", "dof", "n_points")}
+        if self.f_error_stat is not None:
+            out["f_error_stat"] = np.asarray(self.f_error_stat).tolist()
         if self.intercept is not None:
             out["intercept"] = self.intercept.tolist()
             out["intercept_error"] = self.intercept_error.tolist()
@@ -361,18 +365,19 @@ def fit_barrier_per_nu(data: ContactData, gamma_min: float = 0.0, gamma_max: flo
             fit = weighted_linear_fit(np.column_stack([np.ones_like(gam), -gam]), y, s,
                                       ("b", "f"), scale)
             rows.append((nu, fit.value("f"), fit.error("f"), fit.chi2, fit.dof, fit.n_points,
-                         fit.value("b"), fit.error("b")))
+                         fit.value("b"), fit.error("b"), fit.error_stat("f")))
         else:
             fit = weighted_linear_fit(-gam[:, None], y, s, ("f",), scale)
             rows.append((nu, fit.value("f"), fit.error("f"), fit.chi2, fit.dof, fit.n_points,
-                         np.nan, np.nan))
+                         np.nan, np.nan, fit.error_stat("f")))
     if not rows:
         raise ValueError(f"no packing fraction has enough points with {gamma_min} <= Γ <= "
                          f"{gamma_max}")
     r = np.array(rows, dtype=float)
     return BarrierTable(r[:, 0], r[:, 1], r[:, 2], r[:, 3], r[:, 4].astype(int),
                         r[:, 5].astype(int),
-                        r[:, 6] if intercept else None, r[:, 7] if intercept else None)
+                        r[:, 6] if intercept else None, r[:, 7] if intercept else None,
+                        f_error_stat=r[:, 8])
 
 
 # --------------------------------------------------------------------------------------------
@@ -422,6 +427,69 @@ def fit_constrained(packing_fraction, f, f_error, nu_max: float = 0.2,
                                  np.asarray(f_error)[m], [1.2], ("a",), scale)
     fit.extra["nu_max"] = nu_max
     return fit
+
+
+def bootstrap_errors(data: ContactData, n_resamples: int = 200, seed: int = 20261212,
+                     scale: str = "auto", **protocol) -> dict:
+    """Statistical errors of the primary (or any ``run_protocol``) c0, c1 and constrained a by
+    a parametric bootstrap: every resample draws y*_i = y_i + σ_i ε_i (ε ~ N(0, 1)) around the
+    measured y = ln(g/g_hs) and runs the whole protocol again (stage-1 χ² widening and all);
+    the errors are the standard deviations over resamples.
+
+    Why: when the model does not fit (one f per ν, while f depends on Γ), the √(χ²/dof)-widened
+    errors measure the lack of fit, and a fixed-weight propagation of the input errors
+    understates the scatter of the estimates by 1.5–2× (the stage-1 weights fluctuate with the
+    noise, and they multiply the lack of fit).  The bootstrap reproduces the scatter of
+    independent data sets to within its 10 % test accuracy (tests/test_fits.py; ~9 % high
+    because resampling around noisy data adds its noise once more)."""
+    if isinstance(n_resamples, bool) or not isinstance(n_resamples, int) or n_resamples < 2:
+        raise ValueError(f"n_resamples must be an integer >= 2, got {n_resamples!r}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_resamples):
+        g = data.g * np.exp(data.y_error * rng.standard_normal(len(data)))
+        d = ContactData(data.packing_fraction, data.coupling, g, data.g_error * g / data.g,
+                        coupling_target=data.coupling_target)
+        r = run_protocol(d, scale=scale, **protocol)
+        out.append((r["fit"].value("c0"), r["fit"].value("c1"),
+                    r["constrained"].value("a") if r["constrained"] is not None else np.nan))
+    sd = np.std(np.array(out), axis=0, ddof=1)
+    return {"c0": float(sd[0]), "c1": float(sd[1]), "constrained_a": float(sd[2]),
+            "n_resamples": n_resamples, "seed": seed}
+
+
+def replica_scatter(records: Sequence[Mapping], estimator: str = "collisions",
+                    scale: str = "auto", nu_max: float = 0.2) -> dict | None:
+    """The primary protocol on each replica alone (``replica`` field of the records): values
+    of c0, c1, a per replica, their standard deviation (the statistical error of one replica)
+    and std/√R (that of the pooled fit).  None with fewer than two replicas that each cover at
+    least three packing fractions ≤ nu_max."""
+    reps: dict[int, list] = {}
+    for r in records:
+        reps.setdefault(int(r.get("replica", 0)), []).append(r)
+    vals: dict[int, tuple] = {}
+    for rep, recs in sorted(reps.items()):
+        try:
+            res = run_protocol(ContactData.from_records(recs, estimator), scale=scale,
+                               nu_max=nu_max)
+        except (ValueError, RuntimeError):
+            continue
+        if int(np.sum(res["table"].packing_fraction <= nu_max + 1e-12)) < 3:
+            continue
+        vals[rep] = (res["fit"].value("c0"), res["fit"].value("c1"),
+                     res["constrained"].value("a"))
+    if len(vals) < 2:
+        return None
+    arr = np.array(list(vals.values()))
+    sd = arr.std(axis=0, ddof=1)
+    out = {"replicas": sorted(vals), "n_replicas": len(vals),
+           "note": "primary protocol on each replica alone; std = statistical error of one "
+                   "replica, std/sqrt(R) = that of the pooled fit (itself uncertain by "
+                   "~1/sqrt(2(R-1)) relative)"}
+    for k, name in enumerate(("c0", "c1", "constrained_a")):
+        out[name] = {"values": arr[:, k].tolist(), "std": float(sd[k]),
+                     "std_of_mean": float(sd[k] / math.sqrt(len(vals)))}
+    return out
 
 
 def square_relation_test(fit: Fit) -> dict:
@@ -795,18 +863,37 @@ def fit_study(records: Sequence[Mapping], estimator: str = "collisions", scale: 
         except (ValueError, RuntimeError) as exc:
             hnc_protocol = {"error_message": str(exc)}
     nested = compare_nested(con, fit)
+    boot = bootstrap_errors(data, scale=scale, **PROTOCOLS["primary"][1])
+    reps = replica_scatter(records, estimator, scale)
+
+    def _entry(name, value, err, err_stat):
+        e = {"value": float(value), "error": float(err), "error_stat": float(err_stat),
+             "error_lack_of_fit": float(math.sqrt(max(err * err - err_stat * err_stat, 0.0)))}
+        if reps is not None:
+            e["error_replicas"] = reps[name]["std_of_mean"]
+        return e
+
     paper_z = {k: (v - PAPER[k]["value"]) / math.hypot(err, PAPER[k]["error"])
                for k, v, err in (("c0", c0, fit.error("c0")), ("c1", c1, fit.error("c1")))}
     return {
-        "c0": _vp(c0, fit.error("c0")),
-        "c1": _vp(c1, fit.error("c1")),
+        "c0": _entry("c0", c0, fit.error("c0"), boot["c0"]),
+        "c1": _entry("c1", c1, fit.error("c1"), boot["c1"]),
+        "errors": "error: quoted (input errors widened by √(χ²/dof) at each stage where it "
+                  "exceeds 1 — statistics plus the lack of fit of the model); error_stat: "
+                  "parametric bootstrap of the whole protocol from the input errors (what "
+                  "independent repeats scatter by); error_lack_of_fit = "
+                  "√(error² − error_stat²); error_replicas: std/√R of the primary protocol "
+                  "on each replica alone (if ≥ 2 replicas); systematic: protocol spread",
         "covariance": fit.covariance.tolist(),
+        "bootstrap": boot,
+        "replica_scatter": reps,
         "correlation_c0_c1": float(fit.correlation()[0, 1]),
         "chi2": fit.chi2, "dof": fit.dof, "chi2_dof": _nan_to_none(fit.chi2_dof),
         "errors_scaled_by_chi2_dof": fit.scaled,
         "z_score": sq["z_score"],
         "square_relation": sq,
-        "constrained_a": _vp(con.value("a"), con.error("a")),
+        "constrained_a": _entry("constrained_a", con.value("a"), con.error("a"),
+                                boot["constrained_a"]),
         "constrained_fit": con.to_dict(),
         "constrained_vs_free": nested,
         "systematic": {"definition": "largest |value(variant) − value(primary)| over the "

@@ -60,6 +60,11 @@ def _pm(entry: Mapping, nd: int = 3) -> str:
     return f"{entry['value']:.{nd}f} ± {entry['error']:.{nd}f}"
 
 
+def _err(entry: Mapping, key: str, nd: int = 3) -> str:
+    v = entry.get(key)
+    return "—" if v is None else f"{v:.{nd}f}"
+
+
 def _fmt(x, nd=3):
     return "—" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
@@ -152,20 +157,24 @@ def write_report(fit: Mapping, records: Sequence[Mapping], figures: Mapping[str,
              f"`{json.dumps(fit.get('parameters', {}), sort_keys=True)}`.", "",
              "**Protocol (primary):** " + fit["protocol"] + ".", "",
              "## Results against the paper", "",
-             "| quantity | this work (stat.) | systematic (protocols) | paper |",
-             "|---|---|---|---|",
-             f"| c0 | {_pm(fit['c0'])} | ± {sysd['c0']:.3f} | {p['c0']['value']:.2f} ± "
-             f"{p['c0']['error']:.2f} |",
-             f"| c1 | {_pm(fit['c1'])} | ± {sysd['c1']:.3f} | {p['c1']['value']:.2f} ± "
-             f"{p['c1']['error']:.2f} |",
-             f"| a in f = (1 − a ν^⅓)² | {_pm(fit['constrained_a'])} | ± "
-             f"{sysd['constrained_a']:.3f} | 1.20 (= c0/2) |",
-             f"| c1 − (c0/2)² | {sq['difference']:.3f} ± {sq['error']:.3f} (z = "
-             f"{sq['z_score']:.2f}) | | 0 (\"confirmed\") |",
-             f"| corr(c0, c1) | {fit['correlation_c0_c1']:.3f} | | — |",
-             f"| χ²/dof of f(ν) fit | {_fmt(fit['chi2_dof'])} (dof {fit['dof']}) | | — |",
+             "| quantity | value | stat. (bootstrap) | lack of fit | quoted (√χ²-widened) "
+             "| replica scatter | systematic (protocols) | paper |",
+             "|---|---|---|---|---|---|---|---|",
+             *[f"| {label} | {fit[k]['value']:.3f} | ± {_err(fit[k], 'error_stat')} | "
+               f"± {_err(fit[k], 'error_lack_of_fit')} | ± {fit[k]['error']:.3f} | "
+               f"{_err(fit[k], 'error_replicas')} | ± {sysd[k]:.3f} | {paper} |"
+               for k, label, paper in (
+                   ("c0", "c0", f"{p['c0']['value']:.2f} ± {p['c0']['error']:.2f}"),
+                   ("c1", "c1", f"{p['c1']['value']:.2f} ± {p['c1']['error']:.2f}"),
+                   ("constrained_a", "a in f = (1 − a ν^⅓)²", "1.20 (= c0/2)"))],
+             f"| c1 − (c0/2)² | {sq['difference']:.3f} | | | ± {sq['error']:.3f} (z = "
+             f"{sq['z_score']:.2f}) | | | 0 (\"confirmed\") |",
+             f"| corr(c0, c1) | {fit['correlation_c0_c1']:.3f} | | | | | | — |",
+             f"| χ²/dof of f(ν) fit | {_fmt(fit['chi2_dof'])} (dof {fit['dof']}) | | | | | | "
+             "— |",
              "",
-             f"Deviation from the paper (stat. errors of both combined): c0 z = "
+             "Errors: " + fit.get("errors", "") + ".", "",
+             f"Deviation from the paper (quoted errors of both combined): c0 z = "
              f"{p['z_c0']:.2f}, c1 z = {p['z_c1']:.2f}.  Errors "
              + ("were" if fit["errors_scaled_by_chi2_dof"] else "were not")
              + " scaled by √(χ²/dof).", "",
