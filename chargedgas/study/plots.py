@@ -261,38 +261,65 @@ def plot_residual_map(records: Sequence[Mapping], fit: Mapping, ax=None, model: 
 
 
 def plot_cooling(cooling: Mapping, fit: Mapping | None = None, ax=None):
-    """Cooling-run overlay: g_chs measured along cooling runs (dissipation rate route) against
-    Γ(t), with the equilibrium fit g_hs exp(−Γ f(ν)).
+    """Cooling-run overlay: g_chs measured along cooling runs against Γ(t), on the equilibrium
+    curves g_hs exp(−Γ f(ν)).
 
-    ``cooling``: {"runs": [{"packing_fraction", "coupling": [...], "g": [...],
-    "g_error": [...] (optional)}...]} as written by studies/charged_cooling.py.
+    ``cooling``: {"runs": [{"packing_fraction", "coupling": [...], "g": [...] (collisional
+    loss), optional "g_error", "g_kinetic" (−dE_kin/dt) and "g_collisions" with "_error"}]}
+    as written by studies/charged_cooling.py (``overlay.json``).  Curves from ``fit``: the
+    equilibrium points g_hs exp(−Γ f(ν, Γ)) of ``f_points`` (symbols with errors), the per-ν f
+    of ``f_table`` (dashed) and the c0/c1 form (solid); without ``fit`` the paper's c0, c1.
     """
     ax = _ax(ax)
-    from chargedgas.theory import g_chs_model
+    from chargedgas.theory import g_chs_model, g_hs
 
     runs = cooling.get("runs", [])
-    cols = _colors([r["packing_fraction"] for r in runs]) if runs else {}
+    # distinct hues (the viridis map of the other figures makes the last ν pale yellow)
+    nus = sorted({round(float(r["packing_fraction"]), 6) for r in runs})
+    cols = {x: f"C{i}" for i, x in enumerate(nus)}
     c0 = fit["c0"]["value"] if fit else 2.40
     c1 = fit["c1"]["value"] if fit else 1.44
+    marks = (("g", "o", "collisional loss"), ("g_kinetic", "x", "−dE_kin/dt"),
+             ("g_collisions", "s", "collision rate"))
     for r in runs:
         nu = round(float(r["packing_fraction"]), 6)
         g = np.asarray(r["coupling"], float)
-        y = np.asarray(r["g"], float)
-        err = r.get("g_error")
         c = cols[nu]
-        if err is not None:
-            ax.errorbar(g, y, np.asarray(err, float), fmt=".", color=c, capsize=1,
-                        label=f"cooling, ν = {nu:g}")
-        else:
-            ax.plot(g, y, ".", color=c, label=f"cooling, ν = {nu:g}")
+        for key, mk, lab in marks:
+            if key not in r:
+                continue
+            y = np.asarray(r[key], float)
+            err = r.get(key + "_error")
+            ax.errorbar(g, y, None if err is None else np.asarray(err, float), fmt=mk,
+                        ms=3, color=c, capsize=1, mfc="none" if key != "g" else c,
+                        label=f"ν = {nu:g}: {lab}")
         gg = np.linspace(0, max(g.max(), 1e-3), 100)
         ax.plot(gg, g_chs_model(nu, gg, c0, c1), "-", color=c, lw=1)
-    ax.plot([], [], "k-", lw=1, label="equilibrium fit")
+        if fit and "f_table" in fit:
+            ft = fit["f_table"]
+            k = [i for i, x in enumerate(ft["packing_fraction"]) if abs(x - nu) < 1e-9]
+            if k:
+                ax.plot(gg, g_hs(nu) * np.exp(-gg * ft["f"][k[0]]), "--", color=c, lw=1)
+        if fit and "f_points" in fit:
+            fp = fit["f_points"]
+            sel = [i for i, x in enumerate(fp["packing_fraction"])
+                   if abs(x - nu) < 1e-9 and fp["coupling"][i] <= 1.1 * g.max()]
+            gp = np.array([fp["coupling"][i] for i in sel])
+            fv = np.array([fp["f"][i] for i in sel])
+            fe = np.array([fp["f_error"][i] for i in sel])
+            yv = g_hs(nu) * np.exp(-gp * fv)
+            ax.errorbar(gp, yv, yv * gp * fe, fmt="D", ms=5, color="k", mfc="none",
+                        capsize=2, zorder=5)
+    ax.plot([], [], "k-", lw=1, label="equilibrium: c0/c1 form")
+    if fit and "f_table" in fit:
+        ax.plot([], [], "k--", lw=1, label="equilibrium: per-ν f")
+    if fit and "f_points" in fit:
+        ax.plot([], [], "kD", mfc="none", ms=5, label="equilibrium state points")
     ax.set_yscale("log")
     ax.set_xlabel("Γ(t)")
     ax.set_ylabel("g_chs")
-    ax.set_title("cooling runs against the equilibrium fit")
-    ax.legend(fontsize=7)
+    ax.set_title("cooling runs against the equilibrium contact value")
+    ax.legend(fontsize=6)
     return ax
 
 
