@@ -20,7 +20,8 @@ ratio of sums over its windows in the bin,
 and the same divided by the equilibrium model at each window's Γ (the denominators weighted
 by g_model(Γ_w)).  The bin value is the mean over seeds and its error the scatter between
 seeds / √n_seeds (seeds are independent, so this error includes every correlation inside a
-run); bins with fewer than 3 seeds are dropped, and so are the windows before τ_c = 2
+run; with fewer than 6 seeds the windows are pooled and the error comes from their scatter);
+bins with fewer than 3 seeds (or 3 windows) are dropped, and so are the windows before τ_c = 2
 collisions per particle (the relaxation from the elastic start to the cooling state).
 Reference models: (a) the per-point equilibrium f(ν, Γ) of data/full interpolated linearly
 in Γ (the equilibrium contact value itself), (b) the per-ν f of the primary fit (one f per ν,
@@ -56,6 +57,11 @@ FIG = ROOT / "docs" / "figures"
 FIT = ROOT / "data" / "full" / "fit.json"
 BIN_WIDTH = 0.1  # in ln Γ
 MIN_SEEDS = 3
+#: below this many seeds the error of a bin comes from the scatter of its windows (pooled over
+#: the seeds) instead of the scatter between seeds: a standard deviation of 3–5 values is
+#: itself uncertain by ±35–50 %, and a weighted mean over bins then favours the bins whose
+#: error came out small by chance
+SEEDS_FOR_SEED_SCATTER = 6
 #: windows that end before this many collisions per particle are left out of the pooling: the
 #: switch from the elastic equilibrium to e_n < 1 is followed by a relaxation of the velocity
 #: distribution and of the structure over a few collisions per particle (visible as a high
@@ -220,10 +226,10 @@ def pool(group: list, ref: Reference | None = None, width: float = BIN_WIDTH,
          lo: float = math.log(0.5)) -> dict:
     """Per-bin mean over seeds of the ratio-of-sums estimate (÷ ``ref`` if given) and its
     standard error from the scatter between seeds (module docstring).  With fewer than
-    ``MIN_SEEDS`` seeds the windows of all seeds are pooled instead: one ratio of sums per bin,
-    its error from the scatter of the windows (ratio-estimator standard error, windows taken
-    as independent; bins with < 3 windows dropped)."""
-    by_seed = len(group) >= MIN_SEEDS
+    ``SEEDS_FOR_SEED_SCATTER`` seeds the windows of all seeds are pooled instead: one ratio of
+    sums per bin, its error from the scatter of the windows (ratio-estimator standard error,
+    windows taken as independent; bins with < 3 windows dropped)."""
+    by_seed = len(group) >= SEEDS_FOR_SEED_SCATTER
     per_seed: dict = {k: {} for k in ESTIMATORS}
     per_win: dict = {k: {} for k in ESTIMATORS}
     gam_seed: dict = {}
@@ -291,7 +297,8 @@ def _wmean(x, err, sel=None, ref_err=None):
     if sel is not None:
         ok &= sel
     if not ok.any():
-        return {"value": math.nan, "error": math.nan, "chi2_vs_1": math.nan, "n_bins": 0}
+        return {"value": math.nan, "error": math.nan, "chi2_vs_1": math.nan,
+                "chi2_vs_mean": math.nan, "n_bins": 0}
     w = 1.0 / err[ok] ** 2
     m = float(np.sum(w * x[ok]) / np.sum(w))
     extra = {}
@@ -299,6 +306,9 @@ def _wmean(x, err, sel=None, ref_err=None):
         re = float(np.sum(w * np.asarray(ref_err, float)[ok]) / np.sum(w))
         extra = {"reference_error": m * re,
                  "error_total": math.hypot(float(np.sum(w) ** -0.5), m * re)}
+    chi2m = float(np.sum(((x[ok] - m) / err[ok]) ** 2))
+    scale = math.sqrt(chi2m / (ok.sum() - 1)) if ok.sum() > 1 else 1.0
+    extra["error_scaled"] = float(np.sum(w) ** -0.5) * max(1.0, scale)
     return {"value": m, "error": float(np.sum(w) ** -0.5), **extra,
             "chi2_vs_1": float(np.sum(((x[ok] - 1.0) / err[ok]) ** 2)),
             "chi2_vs_mean": float(np.sum(((x[ok] - m) / err[ok]) ** 2)),
@@ -336,7 +346,7 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_dir: Path = FIG) -> dict:
                  "loss_ratio": _wmean([s["loss_ratio"] for _, s, _ in group],
                                       [s["loss_ratio_error"] for _, s, _ in group]),
                  "energy_error_fraction": [s["energy_error_fraction"] for _, s, _ in group]}
-        if len(group) < MIN_SEEDS:
+        if len(group) < SEEDS_FOR_SEED_SCATTER:
             entry["note"] = (f"fewer than {MIN_SEEDS} seeds: windows pooled, errors from "
                              "the scatter of the windows")
         entry["g"] = pool(group)
@@ -355,6 +365,7 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_dir: Path = FIG) -> dict:
             entry["summary"][kind] = summ
         comparison["groups"].append(entry)
     comparison["factorisation"] = factorisation(comparison)
+    comparison["kinetic_variant"] = kinetic_variant(comparison)
     comparison["version"] = chargedgas.__version__
     (out / "comparison.json").write_text(json.dumps(comparison, indent=1))
     write_overlay(comparison, out)
@@ -374,13 +385,77 @@ def control(key: tuple, group: list) -> dict:
         vals = []
         for p, _s, c in group:
             num, den = _per_window(p, c)
-            vals.append(num[est].sum() / den[est].sum() / float(g_hs(nu)))
+            ok = c["tau_c"] >= TRANSIENT_TAU  # as for the charged runs
+            vals.append(num[est][ok].sum() / den[est][ok].sum() / float(g_hs(nu)))
         v = np.array(vals)
         out[est] = {"value": float(v.mean()), "error": float(v.std(ddof=1) / math.sqrt(v.size))}
-    lr = np.array([s["loss_ratio"] for _, s, _ in group])
+    lr = np.array([np.sum(c["loss"][c["tau_c"] >= TRANSIENT_TAU])
+                   / np.sum((c["collisions"] * (1 - e * e) * c["temperature"])
+                            [c["tau_c"] >= TRANSIENT_TAU]) for _, _, c in group])
     out["loss_ratio"] = {"value": float(lr.mean()),
                          "error": float(lr.std(ddof=1) / math.sqrt(lr.size))}
     out["final_temperature"] = float(np.mean([s["final_temperature"] for _, s, _ in group]))
+    return out
+
+
+def excess_heat_capacity(nu: float, points: Path = ROOT / "data" / "full" / "points.csv"):
+    """c_ex(Γ) = d(E_C/N)/dT at fixed q from the equilibrium Coulomb energies of the sweep
+    (N = 500 points at this ν): h(Γ) = E_C/(N T) fitted with the OCP form
+    aΓ + bΓ^{1/4} + cΓ^{−1/4} + d, so c_ex = h − Γh' = (3/4)bΓ^{1/4} + (5/4)cΓ^{−1/4} + d
+    (the Madelung/background part aΓ, linear in q², drops out).  Returns (function, fit info)."""
+    import csv
+
+    from scipy.optimize import curve_fit
+
+    with Path(points).open() as fh:
+        rows = [r for r in csv.DictReader(fh)
+                if abs(float(r["packing_fraction"]) - nu) < 1e-9 and r["n_particles"] == "500"]
+    gam = np.array([float(r["coupling"]) for r in rows])
+    h = np.array([float(r["coulomb_energy"]) / 500.0 / float(r["temperature"]) for r in rows])
+
+    def form(g, a, b, c, d):
+        return a * g + b * g**0.25 + c * g**-0.25 + d
+
+    par, _ = curve_fit(form, gam, h)
+    info = {"parameters_a_b_c_d": par.tolist(), "points": int(gam.size),
+            "rms_residual": float(np.std(h - form(gam, *par))),
+            "coupling_range": [float(gam.min()), float(gam.max())]}
+    g_min = float(gam.min())
+
+    def cex(g):
+        g = np.asarray(g, float)
+        gc = np.maximum(g, g_min)
+        c = 0.75 * par[1] * gc**0.25 + 1.25 * par[2] * gc**-0.25 + par[3]
+        # below the measured range the fitted Γ^{−1/4} term would diverge; Debye–Hückel gives
+        # u_ex ∝ −T Γ^{3/2}, i.e. c_ex ∝ Γ^{3/2} → 0
+        return np.where(g < g_min, c * (g / g_min) ** 1.5, c)
+
+    info["below_range"] = "c_ex(Γ_min)·(Γ/Γ_min)^{3/2} (Debye–Hückel scaling)"
+    return cex, info
+
+
+def kinetic_variant(comparison: dict) -> list:
+    """−dE_kin/dt ÷ collisional loss, measured per bin, against the quasi-equilibrium
+    prediction (3/2)/(3/2 + c_ex(Γ)) from d(E_kin + E_C)/dt = −Ė_loss with E_C = E_C(T)."""
+    out = []
+    for g in comparison["groups"]:
+        if "g" not in g:
+            continue
+        cex, info = excess_heat_capacity(g["packing_fraction"])
+        b = g["g"]
+        gam = np.asarray(b["coupling"])
+        rk = np.asarray(b["g_dissipation_kinetic"]) / np.asarray(b["g_dissipation"])
+        # errors combined as if independent (they are positively correlated: conservative)
+        rke = rk * np.hypot(np.asarray(b["g_dissipation_kinetic_error"])
+                            / np.asarray(b["g_dissipation_kinetic"]),
+                            np.asarray(b["g_dissipation_error"]) / np.asarray(b["g_dissipation"]))
+        pred = 1.5 / (1.5 + cex(gam))
+        q, qe = rk / pred, rke / pred
+        out.append({"restitution": g["restitution"], "packing_fraction": g["packing_fraction"],
+                    "coupling": gam.tolist(), "measured": rk.tolist(), "measured_error":
+                    rke.tolist(), "predicted": pred.tolist(), "heat_capacity_fit": info,
+                    "measured_over_predicted": {name: _wmean(q, qe, (gam >= lo) & (gam < hi))
+                                                for name, (lo, hi) in RANGES.items()}})
     return out
 
 
@@ -411,6 +486,22 @@ def factorisation(comparison: dict) -> list:
             item[key] = {"coupling": gam.tolist(), "ratio": q.tolist(), "ratio_error": qe.tolist()}
             item[key + "_summary"] = {name: _wmean(q, qe, (gam >= lo) & (gam < hi))
                                       for name, (lo, hi) in RANGES.items()}
+            # the same ratio of the uncharged controls (hard-sphere cooling state, ÷ g_hs):
+            # what is left after dividing by it is the e-dependence of the Coulomb factor
+            ctl = {(u["restitution"], u["packing_fraction"]): u
+                   for u in comparison.get("uncharged_controls", [])}
+            if key in ("g_collisions", "g_dissipation") and (e, nu) in ctl and (0.9, nu) in ctl:
+                ca, cb = ctl[(e, nu)][key], ctl[(0.9, nu)][key]
+                cr = ca["value"] / cb["value"]
+                cre = cr * math.hypot(ca["error"] / ca["value"], cb["error"] / cb["value"])
+                allr = item[key + "_summary"]["all"]
+                dr = allr["value"] / cr
+                item[key + "_uncharged_ratio"] = {"value": cr, "error": cre}
+                item[key + "_coulomb_factor_ratio"] = {
+                    "value": dr, "error": dr * math.hypot(allr["error"] / allr["value"],
+                                                          cre / cr),
+                    "definition": "(charged e / charged 0.9, all Γ) ÷ (uncharged e / "
+                                  "uncharged 0.9)"}
         out.append(item)
     return out
 

@@ -169,6 +169,23 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_path: Path = FIG) -> dict
                     rtol=1e-8, atol=1e-14, method="LSODA")
     t_pred = np.geomspace(t_mid[0], t_mid[-1] * 1.5, 400)
     T_pred = sol.sol(t_pred)[0]
+    # the same with the Coulomb energy released on cooling: (3/2 + c_ex(Γ)) dT/dt = −loss rate,
+    # c_ex from the equilibrium Coulomb energies of the sweep (studies/charged_cooling.py;
+    # its OCP-form fit is extrapolated beyond the measured Γ ≤ 12)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from charged_cooling import excess_heat_capacity
+
+    cex, cex_info = excess_heat_capacity(nu)
+
+    def rhs_c(t, yv):
+        tt = max(yv[0], 1e-12)
+        return [rhs(t, yv)[0] * 1.5 / (1.5 + float(cex(q2 / tt)))]
+
+    sol_c = solve_ivp(rhs_c, (t_mid[0], t_mid[-1] * 1.5), [temp[0]], dense_output=True,
+                      rtol=1e-8, atol=1e-14, method="LSODA")
+    T_pred_c = sol_c.sol(t_pred)[0]
+    ratio_c = temp / sol_c.sol(t_mid)[0]
+    ratio_k = temp / sol.sol(t_mid)[0]
     # predicted t0 with the kinetic heat capacity only (c = 1)
     f_last = float(np.interp(gam[-1], g_pts, f_pts))
     b_pred = q2 * f_last
@@ -178,6 +195,18 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_path: Path = FIG) -> dict
         "haff": {"T0": float(t0_haff), "t_H": float(t_h), "t_H_predicted_g_hs": t_h_pred,
                  "windows": int(early.sum()), "fit_range": "Γ f(ν, Γ) < 0.3"},
         "barrier_fits": res,
+        "T_over_prediction": {
+            "kinetic_only": {name: {"mean": float(np.mean(ratio_k[sel])),
+                                    "std": float(np.std(ratio_k[sel]))}
+                             for name, sel in (("y_lt_1", y < 1), ("y_1_to_3", (y >= 1) & (y < 3)),
+                                               ("y_ge_3", y >= 3), ("last_10", slice(-10, None)))
+                             if np.any(np.asarray(y)[sel] >= 0)},
+            "with_coulomb_heat_capacity": {
+                name: {"mean": float(np.mean(ratio_c[sel])), "std": float(np.std(ratio_c[sel]))}
+                for name, sel in (("y_lt_1", y < 1), ("y_1_to_3", (y >= 1) & (y < 3)),
+                                  ("y_ge_3", y >= 3), ("last_10", slice(-10, None)))
+                if np.any(np.asarray(y)[sel] >= 0)},
+            "heat_capacity_fit": cex_info},
         "prediction": {"B = q² f(ν, Γ_last)": b_pred, "f_at_last_coupling": f_last,
                        "last_coupling": float(gam[-1]),
                        "f_equilibrium_range": [float(g_pts[0]), float(g_pts[-1])],
@@ -197,17 +226,22 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_path: Path = FIG) -> dict
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.4), layout="constrained")
     ax = axes[0]
     ax.loglog(t_mid, temp, ".", ms=3, label="simulation (window means)")
-    ax.loglog(t_pred, T_pred, "-", lw=1, label="dT/dt from equilibrium g_chs (no fit)")
+    ax.loglog(t_pred, T_pred, "-", lw=1, label="dT/dt from equilibrium g_chs, E_kin only")
+    ax.loglog(t_pred, T_pred_c, "-", lw=1, label="… with the Coulomb heat capacity c_ex")
     tt = np.geomspace(t_mid[0], t_mid[-1], 200)
     ax.loglog(tt, haff(hf.x, tt), "--", lw=1, label=f"Haff fit (t_H = {t_h:.3g})")
     ax.axhline(b_pred, color="k", lw=0.6, ls=":", label="barrier B = q² f")
-    ax.set_xlabel("t  [d √(m d/q²)·…, units d = m = 1]")
+    ax.set_xlabel(f"t  (units d = m = 1; q² = {q2:g})")
     ax.set_ylabel("T")
     ax.legend(fontsize=7)
     ax.set_title(f"N = {n_part}, ν = {nu:g}, e = {e:g}, q² = {q2:g}", fontsize=9)
     ax = axes[1]
-    ax.semilogx(t_mid, temp / haff(hf.x, t_mid), ".", ms=3, label="T / T_Haff")
-    ax.semilogx(t_pred, T_pred / haff(hf.x, t_pred), "-", lw=1, label="prediction / T_Haff")
+    ax.loglog(t_mid, temp / haff(hf.x, t_mid), ".", ms=3, label="T / T_Haff (fit)")
+    ax.loglog(t_pred, T_pred / haff(hf.x, t_pred), "-", lw=1, label="prediction / T_Haff")
+    ax.loglog(t_pred, T_pred_c / haff(hf.x, t_pred), "-", lw=1,
+              label="prediction with c_ex / T_Haff")
+    ax.axvline(t_mid[np.argmax(y > 1)] if (y > 1).any() else t_mid[-1], color="0.5", lw=0.6,
+               ls=":", label="Γ f = 1")
     ax.set_xlabel("t")
     ax.set_ylabel("T / T_Haff(t)")
     ax.legend(fontsize=7)
@@ -223,11 +257,33 @@ def analyse(out: Path = OUT, fit_path: Path = FIT, fig_path: Path = FIG) -> dict
                 label="T ln t / q² (t0 = 1)")
     ax.axhline(f_last, color="k", lw=0.8, label=f"f(ν, Γ={gam[-1]:.3g}) equilibrium")
     if "with_half_log_y" in res:
+        ax.axhline(res["with_half_log_y"]["B_over_q2"]["value"], color="C3", lw=0.8, ls="--",
+                   label="fitted B/q²")
+    if "with_half_log_y" in res:
         bb = res["with_half_log_y"]["B"]["value"]
         yy = bb / temp
         ax.semilogx(t_mid[late], bb / q2 * (1 - np.log(yy[late]) / (2 * yy[late])), "-",
-                    color="C3", lw=1, label="B(1 − ln y/2y), fitted B")
-    ax.set_ylim(0, 1.5 * f_last)
+                    color="C3", lw=1.5, zorder=5, label="B(1 − ln y/2y)/q², fitted B")
+    # the no-fit prediction (with c_ex) carried far beyond the run: how slowly T ln(t/t0)
+    # approaches B when f is held at its last measured value
+    t_far = np.geomspace(t_mid[0], 1e15, 600)
+    far = solve_ivp(rhs_c, (t_far[0], t_far[-1]), [temp[0]], t_eval=t_far, rtol=1e-8,
+                    atol=1e-16, method="LSODA")
+    if "with_half_log_y" in res and far.success:
+        t0f = res["with_half_log_y"]["t0"]["value"]
+        ok = far.t > 3 * t0f
+        ax.semilogx(far.t[ok], far.y[0][ok] * np.log(far.t[ok] / t0f) / q2, "-", color="C2",
+                    lw=1, label="prediction with c_ex (no fit), same t0, to t = 10¹⁵")
+        summary_far = {"t": [1e4, 1e6, 1e9, 1e12, 1e15],
+                       "T_ln_t_over_t0_over_q2": [float(np.interp(math.log(x), np.log(far.t),
+                                                                  far.y[0]) * math.log(x / t0f)
+                                                        / q2) for x in
+                                                  (1e4, 1e6, 1e9, 1e12, 1e15)]}
+        json_path = out / "fit.json"
+        d = json.loads(json_path.read_text())
+        d["prediction"]["far_future_with_c_ex"] = summary_far
+        json_path.write_text(json.dumps(d, indent=1))
+    ax.set_ylim(0, 2.0 * f_last)
     ax.set_xlabel("t")
     ax.set_ylabel("T ln(t/t0) / E_q")
     ax.legend(fontsize=6)
