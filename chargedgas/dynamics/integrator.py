@@ -51,6 +51,8 @@ HIST_DR = 0.01
 N_HIST = 20
 #: correct the third-body kinks of a collision (kernels.stream_step); off only to measure
 THIRD_BODY_KINKS = True
+#: MTS: collisions act on velocities holding only the due share of the outer half-kick
+OUTER_CONTACT_PHASE = True
 
 
 @dataclass
@@ -217,6 +219,7 @@ class ChargedDynamics:
         self._f_outer = np.zeros_like(state.positions)
         self._grow_log(max(64, state.n_particles))
         self._fdot = np.zeros_like(state.positions)
+        self._zero_acc = np.zeros_like(state.positions)
         self._pos_prev = state.positions.copy()
         self._h_prev = 0.0
         # third-body kinks: isotropic Hessian of the Coulomb force not covered pair by pair
@@ -363,9 +366,14 @@ class ChargedDynamics:
             return MTS_R_ON * self.sigma, MTS_R_OFF * self.sigma
         return math.inf, math.inf
 
-    def _inner_step(self, h: float, acc_out: np.ndarray, timing: np.ndarray) -> None:
+    def _inner_step(self, h: float, acc_out: np.ndarray, timing: np.ndarray,
+                    tau0: float = 0.0, big_h: float = 0.0) -> None:
         st = self.state
         masses = st.masses
+        if self.mts and OUTER_CONTACT_PHASE:
+            acc_long = self._f_outer / masses[:, None]
+        else:
+            acc_long = self._zero_acc
         acc = self._f_inner / masses[:, None]
         pos0 = st.positions.copy()
         r_on, r_off = self._kink_range()
@@ -385,7 +393,7 @@ class ChargedDynamics:
                 acc_out, pos0, done, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                 self._log_pc, self._log_dv, log_n, status, self._fdot, self._pos_prev,
                 self._h_prev, self._f_start, self._f_idx, kink_dv, self._hess_iso,
-                THIRD_BODY_KINKS, tshift)
+                THIRD_BODY_KINKS, tshift, acc_long, tau0, big_h)
             if status[0] == 0:
                 break
             done += t_stop
@@ -425,8 +433,8 @@ class ChargedDynamics:
         if self.mts:
             K.kick(st.velocities, self._f_outer, st.masses, 0.5 * big_h)
         h = big_h / k
-        for _ in range(k):
-            self._inner_step(h, acc_out, timing)
+        for step in range(k):
+            self._inner_step(h, acc_out, timing, step * h, big_h)
         if self.mts:
             t1 = _walltime.perf_counter()
             self._coulomb_energy, f = self._ewald()

@@ -420,6 +420,9 @@ def stream_step(
     hess_iso,
     third_body,
     tshift,
+    acc_long,
+    tau_offset,
+    big_h,
 ):
     """Fly all particles on their parabolas for local time h, processing every hard-sphere
     collision in time order with the engine's restitution/TC rule.
@@ -459,6 +462,15 @@ def stream_step(
     (periodic Poisson equation with the neutralising background; a bare 1/r pair is
     traceless), so for single stepping hess_iso = 4π q_i Q/(3 V m_i); with MTS the list holds
     the whole short-range force and hess_iso = 0.
+    MTS contact phase.  The outer half-kick at the outer step start gave every velocity
+    F_l H/2 (F_l = ``acc_long``·m), of which only F_l τ is due at a contact at τ =
+    ``tau_offset`` + t_c from the outer step start; the collision acts on v + (τ − H/2)F_l/m
+    (``big_h`` = H), the shift is taken off right after it, so the outer impulse is unchanged
+    and a contact sees the velocity of the continuous force to O(H²) (without it, an O(H)
+    error in the velocity at contact, reflected by the collision, gave an energy *gain*
+    ⟨μ f² (2τ − H)²/2⟩ = μ f² H²/6 per collision, f the normal relative long-range
+    acceleration).  Not applied when the shifted pair would look separating (it must collide).
+    ``acc_long`` = 0 for single stepping.
     ``last_coll`` (absolute times of each particle's last collision, for the TC model) and
     ``acc_out`` (see ACC_*) are updated in place.  Positions are not wrapped here.
     """
@@ -635,6 +647,19 @@ def stream_step(
                 log_pc[m, 1] = pcy
                 log_pc[m, 2] = pcz
                 log_n[0] = m + 1
+        # MTS: the outer half-kick gave every velocity F_l H/2 at the outer step start, of
+        # which only F_l τ is due at the contact (τ from the outer step start): the collision
+        # acts on the velocity without the rest, which is given back right after it
+        wl = tau_offset + tc - 0.5 * big_h
+        # (not if that would make an approaching pair look separating: it must collide)
+        ul = 0.0
+        for k in range(3):
+            ul += (vel[i, k] - vel[j, k] + wl * (acc_long[i, k] - acc_long[j, k])) * rij[k]
+        if ul >= 0.0:
+            wl = 0.0
+        for k in range(3):
+            vel[i, k] += wl * acc_long[i, k]
+            vel[j, k] += wl * acc_long[j, k]
         e = effective_restitution(t_global + t, last_coll[i], last_coll[j], restitution,
                                   contact_duration)
         # μ u²/2 before the collision, for the per-collision loss statistics
@@ -643,14 +668,15 @@ def stream_step(
         for k in range(3):
             r2 += rij[k] * rij[k]
             un += (vel[i, k] - vel[j, k]) * rij[k]
-        for k in range(3):
             dvi[k] = vel[i, k]
             dvj[k] = vel[j, k]
         dissipated, virial = resolve_collision(vel, masses, i, j, rij, e)
+        for k in range(3):
+            dvi[k] = vel[i, k] - dvi[k]
+            dvj[k] = vel[j, k] - dvj[k]
+            vel[i, k] -= wl * acc_long[i, k]
+            vel[j, k] -= wl * acc_long[j, k]
         if third_body and qq != 0.0 and virial > 0.0:
-            for k in range(3):
-                dvi[k] = vel[i, k] - dvi[k]
-                dvj[k] = vel[j, k] - dvj[k]
             w = 0.5 * tc * (t_offset + h - tc)
             _third_body_kinks(i, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
                               f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp)

@@ -1,0 +1,111 @@
+"""Measure the microcanonical energy drift of the charged integrator (docs/dynamics.md).
+
+From one state equilibrated by :func:`chargedgas.statepoint.equilibrate` (seed ``seed``),
+``starts`` independent starts are made by Bussi rescaling (τ = 0.1, 3 time units each, seeds
+100, 101, …); from each, an NVE run at Δt = factor × the default step until
+``collisions_per_particle`` collisions per particle.  Reported per (factor, variant): the drift
+per collision per particle, (E_end − E_0)/(N T) ÷ collisions per particle (T units), its
+standard error over the starts, the mean std of E_kin + E_C per particle and |drift|/std.
+
+    python -m chargedgas.dynamics.nve_drift --particles 64 --packing-fraction 0.15 \\
+        --coupling 2 --seed 41 --factors 1 0.5 --variants on off --starts 6
+
+``--variants``: ``on`` = the integrator as is, ``off`` = third-body kink correction switched
+off (``integrator.THIRD_BODY_KINKS``), ``no-outer`` = MTS contact-phase shift switched off
+(``integrator.OUTER_CONTACT_PHASE``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from chargedgas.dynamics import integrator as _integ
+from chargedgas.dynamics.integrator import ChargedDynamics
+from chargedgas.dynamics.thermostat import BussiThermostat
+
+
+def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, coupling: float = 2.0,
+                  seed: int = 41, factors=(1.0, 0.5), variants=("on",), starts: int = 6,
+                  collisions_per_particle: float = 50.0, mts: bool = False) -> list[dict]:
+    """Rows of drift statistics (module docstring); time in units of d√(m/T)."""
+    from chargedgas.dynamics import set_charges
+    from chargedgas.state import random_fluid
+    from chargedgas.statepoint import equilibrate
+
+    if starts < 2:
+        raise ValueError(f"starts must be ≥ 2 (for a standard error), got {starts}")
+    bad = [v for v in variants if v not in ("on", "off", "no-outer")]
+    if bad:
+        raise ValueError(f"variants must be 'on', 'off' or 'no-outer', got {bad}")
+    s = random_fluid(n_particles, packing_fraction, seed=seed)
+    set_charges(s, coupling=coupling)
+    if not equilibrate(ChargedDynamics(s, mts=mts), 1.0, 3600.0, seed=seed):
+        raise RuntimeError("equilibration did not finish within the wall cap")
+    dt = ChargedDynamics(s.copy(), mts=mts).time_step
+    initial = []
+    for r in range(starts):
+        ChargedDynamics(s, mts=mts, thermostat=BussiThermostat(1.0, 0.1, seed=100 + r)).advance(
+            s.time + 3.0)
+        initial.append(s.copy())
+    saved = _integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE
+    rows = []
+    try:
+        for fac in factors:
+            for variant in variants:
+                _integ.THIRD_BODY_KINKS = variant != "off"
+                _integ.OUTER_CONTACT_PHASE = variant != "no-outer"
+                per, ratio, fluct = [], [], []
+                for st in initial:
+                    x = st.copy()
+                    dyn = ChargedDynamics(x, time_step=dt * fac, mts=mts)
+                    tot = [dyn.total_energy]
+                    temp = []
+                    while 2 * dyn.total_collisions < collisions_per_particle * n_particles:
+                        c = dyn.advance(x.time + 2.0)
+                        tot.extend(c.total)
+                        temp.extend(c.temperature)
+                    tot = np.array(tot)
+                    t_mean = float(np.mean(temp))
+                    cpp = 2.0 * dyn.total_collisions / n_particles
+                    drift = (tot[-1] - tot[0]) / (n_particles * t_mean)
+                    fl = float(np.std(tot)) / (n_particles * t_mean)
+                    per.append(drift / cpp)
+                    ratio.append(abs(drift) / fl)
+                    fluct.append(fl)
+                rows.append({
+                    "time_step": dt * fac, "variant": variant, "mts": mts,
+                    "drift_per_collision": float(np.mean(per)),
+                    "drift_per_collision_error": float(np.std(per, ddof=1) / np.sqrt(starts)),
+                    "fluctuation": float(np.mean(fluct)),
+                    "drift_over_fluctuation_mean": float(np.mean(ratio)),
+                    "drift_over_fluctuation_max": float(np.max(ratio)),
+                })
+    finally:
+        _integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE = saved
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--particles", type=int, default=64)
+    ap.add_argument("--packing-fraction", type=float, default=0.15)
+    ap.add_argument("--coupling", type=float, default=2.0)
+    ap.add_argument("--seed", type=int, default=41)
+    ap.add_argument("--factors", type=float, nargs="+", default=[1.0, 0.5])
+    ap.add_argument("--variants", nargs="+", default=["on"])
+    ap.add_argument("--starts", type=int, default=6)
+    ap.add_argument("--collisions", type=float, default=50.0,
+                    help="collisions per particle per run")
+    ap.add_argument("--mts", action="store_true")
+    a = ap.parse_args(argv)
+    for row in measure_drift(a.particles, a.packing_fraction, a.coupling, a.seed, a.factors,
+                             a.variants, a.starts, a.collisions, a.mts):
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
