@@ -271,6 +271,8 @@ class ChargedDynamics:
         start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
         if self.mts:
             self._f_start, self._f_idx = start, idx
+            # the short force visits each pair once: the j > i half, in the same order
+            self._h_start, self._h_idx = K.half_list(start, idx)
             self._nbr_start, self._nbr_idx = K.filter_neighbor_list(
                 pos, self.box, start, idx, self.r_contact + self.skin)
         else:
@@ -285,7 +287,7 @@ class ChargedDynamics:
     def _short(self) -> np.ndarray:
         f = np.empty_like(self.state.positions)
         K.short_range_forces(self.state.positions, self.state.charges, self.box,
-                             self._f_start, self._f_idx, MTS_R_ON * self.sigma,
+                             self._h_start, self._h_idx, MTS_R_ON * self.sigma,
                              MTS_R_OFF * self.sigma, f)
         return f
 
@@ -414,14 +416,14 @@ class ChargedDynamics:
                 f_new = self._short()
             else:
                 self._coulomb_energy, f_new = self._ewald()
-            K.kick(st.velocities, f_new - self._f_inner, masses, 0.5 * h)
+            # the end kick, and the backward-difference force rate for the next step's contact
+            # velocities
+            K.end_kick(st.velocities, f_new, self._f_inner, masses, h, self._fdot)
             if log_n[0]:
                 K.kink_end_correction(st.velocities, masses, st.charges, st.positions, self.box,
                                       h, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                                       self._log_pc, self._log_dv, int(log_n[0]))
-            K.kick(st.velocities, kink_dv, np.ones_like(masses), 1.0)
-            # backward-difference force rate for the next step's contact velocities
-            self._fdot = (f_new - self._f_inner) / h
+                K.add_in_place(st.velocities, kink_dv)
             self._pos_prev = pos0
             self._h_prev = h
             self._f_inner = f_new

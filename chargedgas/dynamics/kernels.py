@@ -946,6 +946,8 @@ def short_range_forces(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, force
     n = pos.shape[0]
     forces[:, :] = 0.0
     energy = 0.0
+    # pairs at r ≥ r_off add exactly 0 (S = S' = 0), so the cheaper r² test may drop them
+    r2off = r_off * r_off
     for i in range(n):
         for kk in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr_idx[kk]
@@ -954,7 +956,10 @@ def short_range_forces(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, force
             x = _min_image(pos[i, 0] - pos[j, 0], box)
             y = _min_image(pos[i, 1] - pos[j, 1], box)
             z = _min_image(pos[i, 2] - pos[j, 2], box)
-            r = math.sqrt(x * x + y * y + z * z)
+            r2 = x * x + y * y + z * z
+            if r2 >= r2off:
+                continue
+            r = math.sqrt(r2)
             if r >= r_off:
                 continue
             s, ds = switch(r, r_on, r_off)
@@ -969,6 +974,47 @@ def short_range_forces(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, force
             forces[j, 1] -= fr * y
             forces[j, 2] -= fr * z
     return energy
+
+
+@njit(cache=True)
+def half_list(nbr_start, nbr_idx):
+    """The entries j > i of a full CSR list, in the same order (each pair once)."""
+    n = nbr_start.shape[0] - 1
+    start = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        c = 0
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            if nbr_idx[k] > i:
+                c += 1
+        start[i + 1] = start[i] + c
+    idx = np.empty(start[n], dtype=np.int64)
+    m = 0
+    for i in range(n):
+        for k in range(nbr_start[i], nbr_start[i + 1]):
+            if nbr_idx[k] > i:
+                idx[m] = nbr_idx[k]
+                m += 1
+    return start, idx
+
+
+@njit(cache=True)
+def end_kick(vel, f_new, f_old, masses, h, fdot):
+    """Step end: v += (F1 − F0) h/(2m) and fdot = (F1 − F0)/h in place (the arithmetic of
+    :func:`kick` on the difference array)."""
+    for i in range(vel.shape[0]):
+        w = 0.5 * h / masses[i]
+        for k in range(3):
+            d = f_new[i, k] - f_old[i, k]
+            vel[i, k] += w * d
+            fdot[i, k] = d / h
+
+
+@njit(cache=True)
+def add_in_place(a, b):
+    """a += b (2-D arrays)."""
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            a[i, k] += b[i, k]
 
 
 @njit(cache=True)
