@@ -1,9 +1,13 @@
 """Speed of the charged integrator: particle-steps per second, simulated time per wall second,
 collisions per second and the split of a step between forces and streaming (events).
 
-Run as  flock /tmp/chargedgas-bench.lock python benchmarks/charged_steps.py [--quick]
-Each case: random fluid at T = 1, charge from Γ, 2 time units of thermostat-free warm-up
-(JIT compile and first neighbour lists), then a timed advance of ``--steps`` outer steps.
+Run as  flock /tmp/chargedgas-bench.lock python benchmarks/charged_steps.py [--relax 2]
+Each case: random fluid at T = 1, charge from Γ; with ``--relax t`` (default 2) t time units
+with a Bussi thermostat at T = 1 first (a random fluid releases Coulomb energy and heats up,
+which makes the neighbour-list skin set at the start too short: the timed window should look
+like production), then a fresh integrator, 5 outer warm-up steps (JIT compile, first lists)
+and a timed advance of ``--steps`` outer steps.  Single step and MTS of one (N, ν, Γ) start
+from the same state, and their ratio is printed from the same invocation.
 """
 
 from __future__ import annotations
@@ -13,15 +17,25 @@ import json
 import time
 
 from chargedgas import __version__
-from chargedgas.dynamics import ChargedDynamics, set_charges
+from chargedgas.dynamics import BussiThermostat, ChargedDynamics, set_charges
 from chargedgas.state import random_fluid
 
 CASES = [(0.1, 4.0), (0.02, 8.0)]
 
 
-def bench(n: int, nu: float, gamma: float, mts: bool, outer_steps: int, seed: int = 1) -> dict:
+def start_state(n: int, nu: float, gamma: float, relax: float, seed: int = 1):
     s = random_fluid(n, nu, seed=seed)
     set_charges(s, coupling=gamma)
+    if relax > 0:
+        ChargedDynamics(s, thermostat=BussiThermostat(1.0, 0.1, seed=seed)).advance(relax)
+    return s
+
+
+def bench(s0, mts: bool, outer_steps: int) -> dict:
+    s = s0.copy()
+    n = s.n_particles
+    nu = s.packing_fraction
+    gamma = float(s.charges[0] ** 2 / s.temperature)
     dyn = ChargedDynamics(s, mts=mts)
     k = dyn.mts_ratio
     dyn.advance(s.time + 5 * k * dyn.time_step)  # warm-up: compile, lists
@@ -50,14 +64,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
     ap.add_argument("--steps", type=int, default=20, help="outer steps per timed run")
+    ap.add_argument("--relax", type=float, default=2.0,
+                    help="time units of thermostatted relaxation before timing (0 = none)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     rows = []
     for n in args.sizes:
         for nu, gamma in CASES:
+            s0 = start_state(n, nu, gamma, args.relax)
+            pair = []
             for mts in (False, True):
-                r = bench(n, nu, gamma, mts, args.steps)
+                r = bench(s0, mts, args.steps)
                 rows.append(r)
+                pair.append(r)
                 if args.json:
                     print(json.dumps(r), flush=True)
                 else:
@@ -68,6 +87,11 @@ def main() -> None:
                           f"{r['collisions_per_s']:8.3g} coll/s  force {r['force_fraction']:.0%}"
                           f" stream {r['stream_fraction']:.0%} other {r['other_fraction']:.0%}"
                           f"  [{r['ewald_method']}, rebuilds {r['list_rebuilds']}]", flush=True)
+            ratio = pair[0]["us_per_particle_step"] / pair[1]["us_per_particle_step"]
+            if args.json:
+                print(json.dumps({"N": n, "nu": nu, "Gamma": gamma, "mts_speedup": ratio}))
+            else:
+                print(f"    MTS speed-up (same invocation): {ratio:.2f}x", flush=True)
 
 
 def k_(r):

@@ -154,6 +154,25 @@ def test_quartic_root_accelerated_return():
 
 
 # ---------------------------------------------------------------------------------------
+# neighbour list
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("n, nu, rlist", [(1000, 0.02, 5.4), (500, 0.15, 1.6), (64, 0.15, 2.4),
+                                          (300, 0.3, 1.9)])
+def test_neighbor_list_holds_exactly_the_pairs_within_range(n, nu, rlist):
+    s = random_fluid(n, nu, seed=2)
+    pos = s.positions.copy()
+    pos[:7] -= 0.02  # a mid-step rebuild sees positions slightly outside [0, L)
+    start, idx = K.build_neighbor_list(pos, s.box_length, rlist)
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= s.box_length * np.round(d / s.box_length)
+    close = ((d**2).sum(-1) < rlist**2) & ~np.eye(n, dtype=bool)
+    for i in range(n):
+        row = idx[start[i]:start[i + 1]]
+        assert len(set(row.tolist())) == row.size  # no duplicates
+        assert set(row.tolist()) == set(np.flatnonzero(close[i]).tolist()), i
+
+
+# ---------------------------------------------------------------------------------------
 # q = 0: the charged path is the pure event-driven engine
 # ---------------------------------------------------------------------------------------
 def test_uncharged_path_reproduces_hard_sphere_engine():
