@@ -43,9 +43,10 @@ from chargedgas.state import State
 MTS_R_ON = 2.0
 MTS_R_OFF = 4.0
 #: neighbour-list skin in units of the fastest particle's flight per inner step (rebuild cost
-#: against list length; the MTS list is longer, so fewer rebuilds pay)
+#: against list length; MTS at ν = 0.02, N = 10³: 20 → 1.75, 14 → 1.57, 10 → 1.52, 7 → 1.57
+#: µs per particle-step, medians of 3, once the list build had become 3× cheaper)
 SKIN_STEPS = 10.0
-SKIN_STEPS_MTS = 20.0
+SKIN_STEPS_MTS = 12.0
 #: contact histogram: bins of width DR from σ to σ + N_HIST·DR
 HIST_DR = 0.01
 N_HIST = 20
@@ -220,6 +221,10 @@ class ChargedDynamics:
         self._grow_log(max(64, state.n_particles))
         self._fdot = np.zeros_like(state.positions)
         self._zero_acc = np.zeros_like(state.positions)
+        self._acc_long = self._zero_acc
+        self._kink_dv = np.zeros_like(state.positions)
+        self._tshift = np.zeros(state.n_particles)
+        self._pos_bufs = (np.empty_like(state.positions), np.empty_like(state.positions))
         self._pos_prev = state.positions.copy()
         self._h_prev = 0.0
         # third-body kinks: isotropic Hessian of the Coulomb force not covered pair by pair
@@ -372,16 +377,16 @@ class ChargedDynamics:
                     tau0: float = 0.0, big_h: float = 0.0) -> None:
         st = self.state
         masses = st.masses
-        if self.mts and OUTER_CONTACT_PHASE:
-            acc_long = self._f_outer / masses[:, None]
-        else:
-            acc_long = self._zero_acc
+        acc_long = self._acc_long
         acc = self._f_inner / masses[:, None]
-        pos0 = st.positions.copy()
+        # step-start positions (kept as the next step's pos_prev): two buffers in turn
+        pos0 = self._pos_bufs[0] if self._pos_prev is self._pos_bufs[1] else self._pos_bufs[1]
+        np.copyto(pos0, st.positions)
         r_on, r_off = self._kink_range()
         log_n = np.zeros(1, dtype=np.int64)
-        kink_dv = np.zeros_like(st.velocities)
-        tshift = np.zeros(st.n_particles)
+        # zero outside collisions (reset below after a step that used them)
+        kink_dv = self._kink_dv
+        tshift = self._tshift
         status = np.zeros(1, dtype=np.int64)
         t0 = _walltime.perf_counter()
         done = 0.0
@@ -424,6 +429,8 @@ class ChargedDynamics:
                                       h, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                                       self._log_pc, self._log_dv, int(log_n[0]))
                 K.add_in_place(st.velocities, kink_dv)
+                kink_dv[:] = 0.0
+                tshift[:] = 0.0
             self._pos_prev = pos0
             self._h_prev = h
             self._f_inner = f_new
@@ -434,6 +441,8 @@ class ChargedDynamics:
         st = self.state
         if self.mts:
             K.kick(st.velocities, self._f_outer, st.masses, 0.5 * big_h)
+            self._acc_long = (self._f_outer / st.masses[:, None] if OUTER_CONTACT_PHASE
+                              else self._zero_acc)
         h = big_h / k
         for step in range(k):
             self._inner_step(h, acc_out, timing, step * h, big_h)
