@@ -84,6 +84,7 @@ def test_cli_writes_csv_and_json(tmp_path, capsys):
     (["--coupling", "1", "--stop-coupling", "0.5"], "stop_coupling"),
     ([], "stop-coupling"),
     (["--particles", "1", "--duration", "1"], "n_particles"),
+    (["--window-time", "-1", "--duration", "1"], "window_time"),
 ])
 def test_cli_bad_input_exit_code_2(tmp_path, capsys, argv, msg):
     rc = cli_main(["cool", "--out", str(tmp_path / "x"), "--quiet", *argv])
