@@ -160,13 +160,13 @@ def write_report(fit: Mapping, records: Sequence[Mapping], figures: Mapping[str,
              "| quantity | value | stat. (bootstrap) | lack of fit | quoted (√χ²-widened) "
              "| replica scatter | systematic (protocols) | paper |",
              "|---|---|---|---|---|---|---|---|",
-             *[f"| {label} | {fit[k]['value']:.3f} | ± {_err(fit[k], 'error_stat')} | "
-               f"± {_err(fit[k], 'error_lack_of_fit')} | ± {fit[k]['error']:.3f} | "
-               f"{_err(fit[k], 'error_replicas')} | ± {sysd[k]:.3f} | {paper} |"
-               for k, label, paper in (
-                   ("c0", "c0", f"{p['c0']['value']:.2f} ± {p['c0']['error']:.2f}"),
-                   ("c1", "c1", f"{p['c1']['value']:.2f} ± {p['c1']['error']:.2f}"),
-                   ("constrained_a", "a in f = (1 − a ν^⅓)²", "1.20 (= c0/2)"))],
+             *[f"| {label} | {fit[k]['value']:.{nd}f} | ± {_err(fit[k], 'error_stat', nd)} | "
+               f"± {_err(fit[k], 'error_lack_of_fit', nd)} | ± {fit[k]['error']:.{nd}f} | "
+               f"{_err(fit[k], 'error_replicas', nd)} | ± {sysd[k]:.3f} | {paper} |"
+               for k, label, paper, nd in (
+                   ("c0", "c0", f"{p['c0']['value']:.2f} ± {p['c0']['error']:.2f}", 3),
+                   ("c1", "c1", f"{p['c1']['value']:.2f} ± {p['c1']['error']:.2f}", 3),
+                   ("constrained_a", "a in f = (1 − a ν^⅓)²", "1.20 (= c0/2)", 4))],
              f"| c1 − (c0/2)² | {sq['difference']:.3f} | | | ± {sq['error']:.3f} (z = "
              f"{sq['z_score']:.2f}) | | | 0 (\"confirmed\") |",
              f"| corr(c0, c1) | {fit['correlation_c0_c1']:.3f} | | | | | | — |",
