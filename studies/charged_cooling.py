@@ -147,6 +147,28 @@ def load_runs(out: Path = OUT) -> dict:
     return runs
 
 
+def equilibrium_points(fit: dict, nu: float):
+    """(Γ, f, δf) of the equilibrium state points at ν, sorted in Γ; replicas of one target Γ
+    (independent repeats in fit.json) are combined: error-weighted mean of f and of the
+    measured Γ, δf = (Σ 1/δf²)^(−1/2)."""
+    fp = fit["f_points"]
+    target = fp.get("coupling_target", fp["coupling"])
+    groups: dict = {}
+    for i, x in enumerate(fp["packing_fraction"]):
+        if abs(x - nu) < 1e-9:
+            groups.setdefault(round(float(target[i]), 6), []).append(i)
+    rows = []
+    for idx in groups.values():
+        w = np.array([fp["f_error"][i] ** -2.0 for i in idx])
+        f = np.array([fp["f"][i] for i in idx])
+        g = np.array([fp["coupling"][i] for i in idx])
+        rows.append((float(np.sum(w * g) / w.sum()), float(np.sum(w * f) / w.sum()),
+                     float(w.sum() ** -0.5)))
+    rows.sort()
+    a = np.array(rows)
+    return a[:, 0], a[:, 1], a[:, 2]
+
+
 class Reference:
     """Equilibrium g(ν, Γ) = g_hs exp(−Γ f): ``kind`` 'points' (per-point f of the sweep,
     linear in Γ, constant beyond the end points), 'per_nu' (one f per ν), 'c0c1'."""
@@ -156,12 +178,7 @@ class Reference:
 
         self.kind, self.nu, self.ghs = kind, nu, float(g_hs(nu))
         if kind == "points":
-            fp = fit["f_points"]
-            sel = [i for i, x in enumerate(fp["packing_fraction"]) if abs(x - nu) < 1e-9]
-            order = np.argsort([fp["coupling"][i] for i in sel])
-            self.g_pts = np.array([fp["coupling"][sel[i]] for i in order])
-            self.f_pts = np.array([fp["f"][sel[i]] for i in order])
-            self.fe_pts = np.array([fp["f_error"][sel[i]] for i in order])
+            self.g_pts, self.f_pts, self.fe_pts = equilibrium_points(fit, nu)
         elif kind == "per_nu":
             ft = fit["f_table"]
             k = [i for i, x in enumerate(ft["packing_fraction"]) if abs(x - nu) < 1e-9][0]

@@ -87,14 +87,12 @@ def _load(out: Path):
 
 
 def f_equilibrium(fit: dict, nu: float):
-    """f(ν, Γ) of the equilibrium points, linear in Γ, constant beyond the measured range."""
-    fp = fit["f_points"]
-    sel = [i for i, x in enumerate(fp["packing_fraction"]) if abs(x - nu) < 1e-9]
-    g = np.array([fp["coupling"][i] for i in sel])
-    f = np.array([fp["f"][i] for i in sel])
-    fe = np.array([fp["f_error"][i] for i in sel])
-    o = np.argsort(g)
-    return g[o], f[o], fe[o]
+    """f(ν, Γ) of the equilibrium points (replicas combined), used linear in Γ and constant
+    beyond the measured range."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from charged_cooling import equilibrium_points
+
+    return equilibrium_points(fit, nu)
 
 
 def analyse(out: Path = OUT, fit_path: Path = FIT, fig_path: Path = FIG) -> dict:
