@@ -22,7 +22,8 @@ by g_model(Γ_w)).  The bin value is the mean over seeds and its error the scatt
 seeds / √n_seeds (seeds are independent, so this error includes every correlation inside a
 run; with fewer than 6 seeds the windows are pooled and the error comes from their scatter);
 bins with fewer than 3 seeds (or 3 windows) are dropped, and so are the windows before τ_c = 2
-collisions per particle (the relaxation from the elastic start to the cooling state).
+collisions per particle (the relaxation from the elastic start to the cooling state) and the
+windows of bins that reach above the stop coupling (selected by the stopping rule).
 Reference models: (a) the per-point equilibrium f(ν, Γ) of data/full interpolated linearly
 in Γ (the equilibrium contact value itself), (b) the per-ν f of the primary fit (one f per ν,
 f_table), (c) the c0/c1 curve f = 1 − c0 ν^(1/3) + c1 ν^(2/3).
@@ -253,8 +254,14 @@ def pool(group: list, ref: Reference | None = None, width: float = BIN_WIDTH,
     for p, _s, c in group:
         gam = c["coupling"]
         b = np.floor((np.log(gam) - lo) / width).astype(int)
-        # the transient windows are assigned to no bin
-        b = np.where(c["tau_c"] >= TRANSIENT_TAU, b, -10**6)
+        # the transient windows are assigned to no bin, and so are the windows of bins that
+        # reach above the run's stop: the stopping window is selected by its own fluctuation
+        # (more collisions → more cooling → larger Γ), so a bin that only some windows reach
+        # before the stop is biased high (13 % in the top bin at e = 0.9, ν = 0.1)
+        keep = c["tau_c"] >= TRANSIENT_TAU
+        if p.get("stop_coupling"):
+            keep &= np.exp(lo + (b + 1) * width) <= p["stop_coupling"]
+        b = np.where(keep, b, -10**6)
         num, den = _per_window(p, c)
         gm = ref(gam) if ref is not None else np.ones_like(gam)
         for key in ESTIMATORS:
