@@ -56,6 +56,20 @@ def ratio_error(num, den, num_err, den_err, cov: float = 0.0) -> float:
 
 # --- pair distribution near contact -------------------------------------------------------
 
+@njit(cache=True, inline="always")
+def _bin_pair(pos, i, j, box, r_min, r_max2, dr, nbins, hist):
+    """Add the minimum-image distance of the pair (i, j) to ``hist`` if r_min ≤ r < r_max."""
+    r2 = 0.0
+    for k in range(3):
+        dx = pos[i, k] - pos[j, k]
+        dx -= box * np.floor(dx / box + 0.5)
+        r2 += dx * dx
+    if r2 < r_max2:
+        b = int((r2**0.5 - r_min) / dr)
+        if 0 <= b < nbins:
+            hist[b] += 1
+
+
 @njit(cache=True)
 def _pair_histogram(pos, box, r_min, r_max, nbins, hist):
     """Add the minimum-image pair distances r_min ≤ r < r_max (each pair once) to ``hist``."""
@@ -66,15 +80,7 @@ def _pair_histogram(pos, box, r_min, r_max, nbins, hist):
     if nc < 3:
         for i in range(n):
             for j in range(i + 1, n):
-                r2 = 0.0
-                for k in range(3):
-                    dx = pos[i, k] - pos[j, k]
-                    dx -= box * np.floor(dx / box + 0.5)
-                    r2 += dx * dx
-                if r2 < r_max2:
-                    b = int((r2**0.5 - r_min) / dr)
-                    if 0 <= b < nbins:
-                        hist[b] += 1
+                _bin_pair(pos, i, j, box, r_min, r_max2, dr, nbins, hist)
         return
     cell = box / nc
     head = np.full(nc * nc * nc, -1, dtype=np.int64)
@@ -96,15 +102,7 @@ def _pair_histogram(pos, box, r_min, r_max, nbins, hist):
                     j = head[c]
                     while j >= 0:
                         if j > i:
-                            r2 = 0.0
-                            for k in range(3):
-                                dx = pos[i, k] - pos[j, k]
-                                dx -= box * np.floor(dx / box + 0.5)
-                                r2 += dx * dx
-                            if r2 < r_max2:
-                                b = int((r2**0.5 - r_min) / dr)
-                                if 0 <= b < nbins:
-                                    hist[b] += 1
+                            _bin_pair(pos, i, j, box, r_min, r_max2, dr, nbins, hist)
                         j = nxt[j]
 
 
