@@ -812,6 +812,17 @@ def wrap(pos, box):
 # ---------------------------------------------------------------------------------------
 # neighbour lists (full, CSR layout: neighbours of i are nbr_idx[nbr_start[i]:nbr_start[i+1]])
 # ---------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _periodic_cell(e, nc, box):
+    """Cell index e (at most one box out of range) wrapped into [0, nc), and the shift of
+    the positions in that cell (−box, 0 or +box) that makes the pair vector direct."""
+    if e < 0:
+        return e + nc, -box
+    if e >= nc:
+        return e - nc, box
+    return e, 0.0
+
+
 @njit(cache=True)
 def build_neighbor_list(pos, box, rlist):
     """All pairs closer than ``rlist`` (minimum image), as a full CSR list (each pair twice).
@@ -926,30 +937,9 @@ def build_neighbor_list(pos, box, rlist):
                                     pj[m] = order[q]
                                 m += 1
                     for o in range(no):
-                        ex = cx + offs[o, 0]
-                        ey = cy + offs[o, 1]
-                        ez = cz + offs[o, 2]
-                        sx = 0.0
-                        sy = 0.0
-                        sz = 0.0
-                        if ex < 0:
-                            ex += nc
-                            sx = -box
-                        elif ex >= nc:
-                            ex -= nc
-                            sx = box
-                        if ey < 0:
-                            ey += nc
-                            sy = -box
-                        elif ey >= nc:
-                            ey -= nc
-                            sy = box
-                        if ez < 0:
-                            ez += nc
-                            sz = -box
-                        elif ez >= nc:
-                            ez -= nc
-                            sz = box
+                        ex, sx = _periodic_cell(cx + offs[o, 0], nc, box)
+                        ey, sy = _periodic_cell(cy + offs[o, 1], nc, box)
+                        ez, sz = _periodic_cell(cz + offs[o, 2], nc, box)
                         c2 = (ex * nc + ey) * nc + ez
                         b0 = cstart[c2]
                         b1 = cstart[c2 + 1]
