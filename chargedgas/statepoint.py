@@ -157,12 +157,14 @@ def equilibration_time_unit(packing_fraction: float, charge: float, temperature:
 
 
 def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: float,
-                seed: int = 0, max_time: float | None = None) -> bool:
+                seed: int = 0, max_time: float | None = None,
+                info: dict | None = None) -> bool:
     """Bussi thermostat at ``temperature`` (τ = 10 outer steps) in chunks of
     max(t_unit, 20 outer steps) until the Coulomb energy has relaxed (see module docstring;
     uncharged: after EQ_MIN_TIME·t_unit), then microcanonical from the window's mean total
     energy.  Returns whether the criterion was met within ``max_time`` (simulated; default
-    ``EQ_MAX_TIME``·t_unit) and ``max_wall_seconds``."""
+    ``EQ_MAX_TIME``·t_unit) and ``max_wall_seconds``; ``info`` (if given) gets
+    ``stopped_by``: None (settled), ``"equilibration_time"`` or ``"wall"``."""
     wall0 = _walltime.perf_counter()
     state = dyn.state
     t_unit = equilibration_time_unit(state.packing_fraction, dyn.charge, temperature)
@@ -174,6 +176,7 @@ def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: floa
     means: list[float] = []
     kin_means: list[float] = []
     settled = False
+    stopped_by = None
     while True:
         c = dyn.advance(state.time + chunk)
         means.append(float(np.mean(c.coulomb)) if c.coulomb.size else 0.0)
@@ -182,8 +185,14 @@ def equilibrate(dyn: ChargedDynamics, temperature: float, max_wall_seconds: floa
                 and (not dyn.charged or _trend_settled(np.array(means[-EQ_WINDOW:])))):
             settled = True
             break
-        if state.time - t_start >= t_max or _walltime.perf_counter() - wall0 > max_wall_seconds:
+        if state.time - t_start >= t_max:
+            stopped_by = "equilibration_time"
             break
+        if _walltime.perf_counter() - wall0 > max_wall_seconds:
+            stopped_by = "wall"
+            break
+    if info is not None:
+        info["stopped_by"] = stopped_by
     dyn.thermostat = None
     # start the microcanonical run at the canonical mean total energy of the settled window
     # (not at the last, randomly fluctuating one): rescale the peculiar velocities
@@ -249,11 +258,8 @@ def run_state_point(
     # --- equilibration with a fast thermostat --------------------------------------------
     if bar is not None:
         bar.set_postfix_str("equilibrating")
-    settled = equilibrate(dyn, temperature, 0.4 * max_wall, seed=int(seed))
-    eq_capped_by = None
-    if not settled:
-        eq_capped_by = ("wall" if _walltime.perf_counter() - wall0 > 0.4 * max_wall
-                        else "equilibration_time")
+    eq_info: dict = {}
+    settled = equilibrate(dyn, temperature, 0.4 * max_wall, seed=int(seed), info=eq_info)
     t_eq = state.time
     outer = dyn.time_step * dyn.mts_ratio
 
@@ -335,6 +341,6 @@ def run_state_point(
         production_chunks=len(chunks),
     )
     if capped_by is None:
-        capped_by = eq_capped_by
+        capped_by = eq_info["stopped_by"]
     result.extra.update(capped_by=capped_by, max_collisions=max_collisions)
     return result
