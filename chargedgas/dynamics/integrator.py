@@ -215,6 +215,10 @@ class ChargedDynamics:
         self._f_start = self._nbr_start
         self._f_idx = self._nbr_idx
         self.list_rebuilds = 0
+        # work arrays of the batched short force (grown with the half list)
+        self._short_work = np.empty((5, 0))
+        self._short_work_j = np.empty(0, dtype=np.int64)
+        self._short_work_start = np.empty(state.n_particles + 1, dtype=np.int64)
         self._coulomb_energy = 0.0
         self._f_inner = np.zeros_like(state.positions)
         self._f_outer = np.zeros_like(state.positions)
@@ -273,14 +277,18 @@ class ChargedDynamics:
     def _rebuild(self) -> None:
         pos = self.state.positions
         self._build_pos = pos.copy()
-        start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
         if self.mts:
-            self._f_start, self._f_idx = start, idx
-            # the short force visits each pair once: the j > i half, in the same order
-            self._h_start, self._h_idx = K.half_list(start, idx)
-            self._nbr_start, self._nbr_idx = K.filter_neighbor_list(
-                pos, self.box, start, idx, self.r_contact + self.skin)
+            # the short force visits each pair once: the j > i half, in the same order; the
+            # collision list is the sub-list within r_contact + skin (one pair search for all)
+            (self._f_start, self._f_idx, self._h_start, self._h_idx, self._nbr_start,
+             self._nbr_idx) = K.build_mts_lists(pos, self.box, self.r_need + self.skin,
+                                                self.r_contact + self.skin)
+            m = self._h_idx.shape[0]
+            if self._short_work.shape[1] < m:
+                self._short_work = np.empty((5, 2 * m))
+                self._short_work_j = np.empty(2 * m, dtype=np.int64)
         else:
+            start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
             self._nbr_start, self._nbr_idx = start, idx
             self._f_start, self._f_idx = start, idx
         self.list_rebuilds += 1
@@ -291,9 +299,10 @@ class ChargedDynamics:
 
     def _short(self) -> np.ndarray:
         f = np.empty_like(self.state.positions)
-        K.short_range_forces(self.state.positions, self.state.charges, self.box,
-                             self._h_start, self._h_idx, MTS_R_ON * self.sigma,
-                             MTS_R_OFF * self.sigma, f)
+        K.short_range_forces_batched(self.state.positions, self.state.charges, self.box,
+                                     self._h_start, self._h_idx, MTS_R_ON * self.sigma,
+                                     MTS_R_OFF * self.sigma, f, self._short_work,
+                                     self._short_work_j, self._short_work_start)
         return f
 
     def _compute_forces_initial(self) -> None:

@@ -824,15 +824,10 @@ def _periodic_cell(e, nc, box):
 
 
 @njit(cache=True)
-def build_neighbor_list(pos, box, rlist):
-    """All pairs closer than ``rlist`` (minimum image), as a full CSR list (each pair twice).
-    Uses a cell list with cells of side ≥ rlist/2 searched ±2 cells (1.7× fewer candidate pairs
-    than cells of side rlist) when the box holds ≥ 5 of them per direction and they hold ≥ 1
-    particle on average, else cells of side ≥ rlist (≥ 3 per direction), else all pairs.
-    The particles are counting-sorted by cell (wrapped coordinates in contiguous arrays), and
-    each pair of cells is visited once (same cell, and a half stencil of offsets with the
-    periodic shift added instead of a minimum image per pair): 3× faster than a linked-cell
-    scan of every particle's full neighbourhood, the same pairs.  Requires rlist < box/2."""
+def _neighbor_pairs(pos, box, rlist):
+    """All pairs closer than ``rlist`` (minimum image) as (pi, pj, m): pair p < m is
+    (pi[p], pj[p]), each pair once, in the order :func:`build_neighbor_list` lists them
+    (the method is described there)."""
     n = pos.shape[0]
     r2max = rlist * rlist
     # half-size cells only pay when they are populated (mean occupancy ≥ 1)
@@ -841,8 +836,8 @@ def build_neighbor_list(pos, box, rlist):
     if nc < 5 or n / nc**3 < 1.0:
         reach = 1
         nc = int(box // rlist)
-    counts = np.zeros(n + 1, dtype=np.int64)
     if nc < 3:
+        m = 0
         for i in range(n):
             for j in range(i + 1, n):
                 d2 = 0.0
@@ -850,11 +845,10 @@ def build_neighbor_list(pos, box, rlist):
                     x = _min_image(pos[i, k] - pos[j, k], box)
                     d2 += x * x
                 if d2 < r2max:
-                    counts[i + 1] += 1
-                    counts[j + 1] += 1
-        start = np.cumsum(counts)
-        idx = np.empty(start[n], dtype=np.int64)
-        fill = start[:n].copy()
+                    m += 1
+        pi = np.empty(m, dtype=np.int64)
+        pj = np.empty(m, dtype=np.int64)
+        m = 0
         for i in range(n):
             for j in range(i + 1, n):
                 d2 = 0.0
@@ -862,11 +856,10 @@ def build_neighbor_list(pos, box, rlist):
                     x = _min_image(pos[i, k] - pos[j, k], box)
                     d2 += x * x
                 if d2 < r2max:
-                    idx[fill[i]] = j
-                    fill[i] += 1
-                    idx[fill[j]] = i
-                    fill[j] += 1
-        return start, idx
+                    pi[m] = i
+                    pj[m] = j
+                    m += 1
+        return pi, pj, m
     w = box / nc
     ncell = nc * nc * nc
     # counting sort of the particles by cell, with wrapped coordinates (mid-step rebuilds see
@@ -959,6 +952,12 @@ def build_neighbor_list(pos, box, rlist):
         if m <= cap:
             break
         cap = m
+    return pi, pj, m
+
+
+@njit(cache=True)
+def _pairs_to_csr(n, pi, pj, m):
+    """Full CSR list of the pairs (each twice), row i in the order of the pairs."""
     start = np.zeros(n + 1, dtype=np.int64)
     for p in range(m):
         start[pi[p] + 1] += 1
@@ -975,6 +974,71 @@ def build_neighbor_list(pos, box, rlist):
         idx[fill[b]] = a
         fill[b] += 1
     return start, idx
+
+
+@njit(cache=True)
+def build_neighbor_list(pos, box, rlist):
+    """All pairs closer than ``rlist`` (minimum image), as a full CSR list (each pair twice).
+    Uses a cell list with cells of side ≥ rlist/2 searched ±2 cells (1.7× fewer candidate pairs
+    than cells of side rlist) when the box holds ≥ 5 of them per direction and they hold ≥ 1
+    particle on average, else cells of side ≥ rlist (≥ 3 per direction), else all pairs.
+    The particles are counting-sorted by cell (wrapped coordinates in contiguous arrays), and
+    each pair of cells is visited once (same cell, and a half stencil of offsets with the
+    periodic shift added instead of a minimum image per pair): 3× faster than a linked-cell
+    scan of every particle's full neighbourhood, the same pairs.  Requires rlist < box/2."""
+    pi, pj, m = _neighbor_pairs(pos, box, rlist)
+    return _pairs_to_csr(pos.shape[0], pi, pj, m)
+
+
+@njit(cache=True)
+def build_mts_lists(pos, box, rlist, r_sub):
+    """The three lists of a multiple-time-step rebuild from one pair search: the full list of
+    :func:`build_neighbor_list`, its half list (:func:`half_list`) and its sub-list of pairs
+    closer than ``r_sub`` (:func:`filter_neighbor_list`), each exactly (entries and order) as
+    those functions give them, as (start, idx, h_start, h_idx, s_start, s_idx).  Why: the
+    two extra passes over the full list cost half as much as the search itself."""
+    n = pos.shape[0]
+    pi, pj, m = _neighbor_pairs(pos, box, rlist)
+    start, idx = _pairs_to_csr(n, pi, pj, m)
+    r2sub = r_sub * r_sub
+    keep = np.zeros(m, dtype=np.bool_)
+    h_start = np.zeros(n + 1, dtype=np.int64)
+    s_start = np.zeros(n + 1, dtype=np.int64)
+    for p in range(m):
+        a = pi[p]
+        b = pj[p]
+        h_start[min(a, b) + 1] += 1
+        # the filter's distance (row a's sign; the minimum image is odd, so row b's is equal)
+        d2 = 0.0
+        for k in range(3):
+            x = _min_image(pos[a, k] - pos[b, k], box)
+            d2 += x * x
+        if d2 < r2sub:
+            keep[p] = True
+            s_start[a + 1] += 1
+            s_start[b + 1] += 1
+    for i in range(n):
+        h_start[i + 1] += h_start[i]
+        s_start[i + 1] += s_start[i]
+    h_idx = np.empty(h_start[n], dtype=np.int64)
+    s_idx = np.empty(s_start[n], dtype=np.int64)
+    h_fill = h_start[:n].copy()
+    s_fill = s_start[:n].copy()
+    for p in range(m):
+        a = pi[p]
+        b = pj[p]
+        if a < b:
+            h_idx[h_fill[a]] = b
+            h_fill[a] += 1
+        else:
+            h_idx[h_fill[b]] = a
+            h_fill[b] += 1
+        if keep[p]:
+            s_idx[s_fill[a]] = b
+            s_fill[a] += 1
+            s_idx[s_fill[b]] = a
+            s_fill[b] += 1
+    return start, idx, h_start, h_idx, s_start, s_idx
 
 
 # ---------------------------------------------------------------------------------------
@@ -1030,6 +1094,78 @@ def short_range_forces(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, force
             forces[j, 1] -= fr * y
             forces[j, 2] -= fr * z
     return energy
+
+
+@njit(cache=True, error_model="numpy")
+def short_range_forces_batched(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, forces,
+                               work, work_j, work_start):
+    """The forces of :func:`short_range_forces` (bitwise the same) in three passes: the pairs
+    of the half list closer than r_off are gathered into ``work`` (5, ≥ len(nbr_idx)),
+    ``work_j`` (≥ len(nbr_idx)) and ``work_start`` (N + 1, CSR), their radial factors
+    qq (S/r² − S'/r)/r are computed in one branch-free loop that the compiler vectorises, and
+    the forces are added in the order of the list.  Returns the number of pairs within r_off
+    (the energy is not computed).
+
+    Why: the one-pass loop is bound by the scalar square root and divisions and by the
+    unpredictable r < r_off branch (about half of the listed pairs lie in the skin).
+    ``error_model="numpy"``: a division never raises (pairs have r ≥ σ > 0), which is what
+    lets the radial loop vectorise; the arithmetic is the same IEEE operations in the same
+    order as :func:`switch` and :func:`short_range_forces`, so every pair's force is too.
+    """
+    n = pos.shape[0]
+    if (work.shape[0] < 5 or work.shape[1] < nbr_idx.shape[0]
+            or work_j.shape[0] < nbr_idx.shape[0] or work_start.shape[0] < n + 1):
+        raise ValueError("short_range_forces_batched: work arrays smaller than the list")
+    r2off = r_off * r_off
+    wx = work[0]
+    wy = work[1]
+    wz = work[2]
+    wr = work[3]
+    wq = work[4]
+    m = 0
+    work_start[0] = 0
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        qi = charges[i]
+        for kk in range(nbr_start[i], nbr_start[i + 1]):
+            j = nbr_idx[kk]
+            x = _min_image(xi - pos[j, 0], box)
+            y = _min_image(yi - pos[j, 1], box)
+            z = _min_image(zi - pos[j, 2], box)
+            r2 = x * x + y * y + z * z
+            # written always, kept only if inside r_off (no branch on r2)
+            wx[m] = x
+            wy[m] = y
+            wz[m] = z
+            wr[m] = r2
+            wq[m] = qi * charges[j]
+            work_j[m] = j
+            m += r2 < r2off
+        work_start[i + 1] = m
+    w = r_off - r_on
+    for p in range(m):
+        r = math.sqrt(wr[p])
+        # switch(): x = 0 gives exactly (1, −0), x = 1 exactly (0, 0)
+        x = (r - r_on) / w
+        x = x if x > 0.0 else 0.0
+        x = x if x < 1.0 else 1.0
+        s = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        ds = -30.0 * x * x * (1.0 - x) * (1.0 - x) / w
+        wr[p] = wq[p] * (s / (r * r) - ds / r) / r
+    forces[:, :] = 0.0
+    for i in range(n):
+        for p in range(work_start[i], work_start[i + 1]):
+            j = work_j[p]
+            fr = wr[p]
+            forces[i, 0] += fr * wx[p]
+            forces[i, 1] += fr * wy[p]
+            forces[i, 2] += fr * wz[p]
+            forces[j, 0] -= fr * wx[p]
+            forces[j, 1] -= fr * wy[p]
+            forces[j, 2] -= fr * wz[p]
+    return m
 
 
 @njit(cache=True)

@@ -1,0 +1,68 @@
+"""Kernels of the multiple-time-step inner step against their plain references: the fused list
+build against build_neighbor_list + half_list + filter_neighbor_list, the batched short-range
+force against the one-pass kernel (bitwise) and against a dense numpy sum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chargedgas.dynamics import kernels as K
+from chargedgas.state import random_fluid
+
+
+@pytest.mark.parametrize("n, nu, rlist, rsub", [(1000, 0.02, 5.4, 2.3), (500, 0.15, 2.6, 1.4),
+                                                (64, 0.15, 2.4, 1.3), (300, 0.05, 5.0, 2.2)])
+def test_mts_lists_are_exactly_the_separate_lists(n, nu, rlist, rsub):
+    s = random_fluid(n, nu, seed=5)
+    pos = s.positions.copy()
+    pos[:7] -= 0.02  # a mid-step rebuild sees positions slightly outside [0, L)
+    pos[7:11] += 0.03
+    box = s.box_length
+    start, idx = K.build_neighbor_list(pos, box, rlist)
+    want = (start, idx) + K.half_list(start, idx) + K.filter_neighbor_list(pos, box, start, idx,
+                                                                          rsub)
+    got = K.build_mts_lists(pos, box, rlist, rsub)
+    assert idx.size > 0 and want[5].size > 0
+    for w, g in zip(want, got, strict=True):
+        assert w.dtype == g.dtype
+        np.testing.assert_array_equal(w, g)
+
+
+def _dense_short_forces(pos, q, box, r_on, r_off):
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= box * np.round(d / box)
+    r = np.sqrt((d**2).sum(-1))
+    np.fill_diagonal(r, np.inf)
+    x = np.clip((r - r_on) / (r_off - r_on), 0.0, 1.0)
+    s = 1.0 - x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+    ds = -30.0 * x * x * (1.0 - x) ** 2 / (r_off - r_on)
+    fr = np.outer(q, q) * (s / r**2 - ds / r) / r
+    return (fr[:, :, None] * d).sum(axis=1)
+
+
+@pytest.mark.parametrize("n, nu, skin", [(1000, 0.02, 1.0), (400, 0.05, 0.3), (300, 0.2, 0.5)])
+def test_batched_short_force_is_bitwise_the_one_pass_force(n, nu, skin):
+    s = random_fluid(n, nu, seed=6)
+    rng = np.random.default_rng(7)
+    pos = s.positions
+    q = rng.choice([-1.3, 0.7, 1.0], size=n)
+    box = s.box_length
+    r_on, r_off = 2.0, 4.0
+    start, idx, hs, hi, _, _ = K.build_mts_lists(pos, box, r_off + skin, 1.2 + skin)
+    f1 = np.empty_like(pos)
+    f2 = np.full_like(pos, np.nan)
+    K.short_range_forces(pos, q, box, hs, hi, r_on, r_off, f1)
+    work = np.empty((5, hi.size + 3))
+    wj = np.empty(hi.size + 3, dtype=np.int64)
+    wst = np.empty(n + 1, dtype=np.int64)
+    m = K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work, wj, wst)
+    assert 0 < m < hi.size
+    np.testing.assert_array_equal(f1, f2)
+    ref = _dense_short_forces(pos, q, box, r_on, r_off)
+    scale = np.abs(ref).max()
+    assert np.abs(f2 - ref).max() <= 1e-12 * scale
+    # forces of a pair sum: the total is zero to round-off
+    assert np.abs(f2.sum(axis=0)).max() <= 1e-12 * scale * n
+    with pytest.raises(ValueError, match="work arrays"):
+        K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work[:, :5], wj, wst)
