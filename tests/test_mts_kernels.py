@@ -66,3 +66,24 @@ def test_batched_short_force_is_bitwise_the_one_pass_force(n, nu, skin):
     assert np.abs(f2.sum(axis=0)).max() <= 1e-12 * scale * n
     with pytest.raises(ValueError, match="work arrays"):
         K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work[:, :5], wj, wst)
+
+
+def test_mts_outer_call_accuracy():
+    """The outer Ewald call of MTS runs at max(ε, min(10 ε, 1e-3)) unless long_accuracy is
+    given; single stepping keeps ε; bad values are refused."""
+    from chargedgas.dynamics import ChargedDynamics, set_charges
+
+    s = random_fluid(400, 0.02, seed=8)
+    set_charges(s, coupling=8.0)
+    mts = ChargedDynamics(s.copy(), mts=True)
+    assert mts.mts and mts.long_accuracy == 1e-3 and mts.coulomb.accuracy == 1e-3
+    assert mts.parameters()["long_accuracy"] == 1e-3
+    tight = ChargedDynamics(s.copy(), mts=True, ewald_accuracy=1e-6)
+    assert tight.coulomb.accuracy == pytest.approx(1e-5)
+    assert ChargedDynamics(s.copy(), mts=True, ewald_accuracy=0.05).coulomb.accuracy == 0.05
+    assert ChargedDynamics(s.copy(), mts=True, long_accuracy=2e-4).coulomb.accuracy == 2e-4
+    single = ChargedDynamics(s.copy(), mts=False, long_accuracy=2e-3)
+    assert single.long_accuracy is None and single.coulomb.accuracy == 1e-4
+    for bad in (0.0, -1e-3, 0.5, float("nan")):
+        with pytest.raises(ValueError, match="long_accuracy"):
+            ChargedDynamics(s.copy(), mts=True, long_accuracy=bad)

@@ -54,6 +54,15 @@ N_HIST = 20
 THIRD_BODY_KINKS = True
 #: MTS: collisions act on velocities holding only the due share of the outer half-kick
 OUTER_CONTACT_PHASE = True
+#: MTS: default Ewald accuracy of the outer (long-range) call, as a multiple of
+#: ``ewald_accuracy``, at most MTS_LONG_ACCURACY_MAX (and never tighter than ewald_accuracy).
+#: Why this is safe: the outer impulse H (F_l(0) + F_l(H))/2 itself differs from ∫F_l dt over
+#: the outer step by 1.4–5.5 % RMS (ν = 0.02–0.05, Γ = 2–8, N = 10³; measured against the
+#: trapezoid on the inner steps), while Ewald at 1e-3 errs by ≤ 6.5e-4 of RMS F_l — 20–85×
+#: smaller; the Ewald call is 25–30 % cheaper (docs/performance.md, "Session 3").  Set the
+#: factor to 1 for the single-step accuracy in the outer call too.
+MTS_LONG_ACCURACY_FACTOR = 10.0
+MTS_LONG_ACCURACY_MAX = 1e-3
 
 
 @dataclass
@@ -126,6 +135,10 @@ class ChargedDynamics:
         :func:`chargedgas.dynamics.timestep.default_time_step`, re-evaluated from the current
         temperature at the start of every :meth:`advance`.
     ewald_accuracy : relative force accuracy passed to :class:`chargedgas.ewald.Ewald`.
+    long_accuracy : MTS only: the accuracy of the outer step's Ewald call (which gives the
+        smooth part F_l = F_Ewald − F_s and the recorded Coulomb energy); ``None`` =
+        max(ε, min(MTS_LONG_ACCURACY_FACTOR·ε, MTS_LONG_ACCURACY_MAX)), ε = ewald_accuracy
+        (see MTS_LONG_ACCURACY_FACTOR for why).  Ignored without MTS.
     mts : multiple time stepping; ``None`` = on when the outer/inner ratio is ≥ 3 (ν ≲ 0.07).
     seed : seeds the thermostat's random numbers.
     coulomb : optional object with ``energy_forces(positions, charges) -> (E, F)`` used instead
@@ -150,6 +163,7 @@ class ChargedDynamics:
         thermostat: BussiThermostat | None = None,
         ewald_threads: int | None = 1,
         outer_ratio: int | None = None,
+        long_accuracy: float | None = None,
     ) -> None:
         self.state = _check_state(state)
         if not (isinstance(restitution, (int, float)) and 0.0 < restitution <= 1.0):
@@ -160,6 +174,9 @@ class ChargedDynamics:
             raise ValueError(f"time_step must be a finite number > 0 or None, got {time_step!r}")
         if not (math.isfinite(ewald_accuracy) and 0.0 < ewald_accuracy < 0.1):
             raise ValueError(f"ewald_accuracy must be in (0, 0.1), got {ewald_accuracy!r}")
+        if long_accuracy is not None and not (math.isfinite(long_accuracy)
+                                              and 0.0 < long_accuracy < 0.1):
+            raise ValueError(f"long_accuracy must be None or in (0, 0.1), got {long_accuracy!r}")
         if mts is not None and not isinstance(mts, bool):
             raise ValueError(f"mts must be True, False or None, got {mts!r}")
         if isinstance(seed, bool) or int(seed) != seed:
@@ -175,13 +192,6 @@ class ChargedDynamics:
         self.charged = self.charge > 0.0
         self.sigma = float(state.diameters[0])
         self.box = state.box_length
-        if self.charged:
-            if coulomb is None:
-                from chargedgas.ewald import Ewald
-
-                coulomb = Ewald(self.box, charges=state.charges, accuracy=self.ewald_accuracy,
-                                threads=ewald_threads)
-        self.coulomb = coulomb
         self.last_coll = np.full(state.n_particles, -np.inf)
         self.total_collisions = 0
         self.time_step = self._rule_time_step()
@@ -195,6 +205,19 @@ class ChargedDynamics:
             raise ValueError(
                 f"mts needs box_length > 2·({MTS_R_OFF} + skin) diameters; got L = {self.box:g}")
         self.mts = bool(mts)
+        self.long_accuracy = None
+        accuracy = self.ewald_accuracy
+        if self.mts:
+            self.long_accuracy = (float(long_accuracy) if long_accuracy is not None else
+                                  max(accuracy, min(MTS_LONG_ACCURACY_FACTOR * accuracy,
+                                                    MTS_LONG_ACCURACY_MAX)))
+            accuracy = self.long_accuracy
+        if self.charged and coulomb is None:
+            from chargedgas.ewald import Ewald
+
+            coulomb = Ewald(self.box, charges=state.charges, accuracy=accuracy,
+                            threads=ewald_threads)
+        self.coulomb = coulomb
         if outer_ratio is not None and (isinstance(outer_ratio, bool) or int(outer_ratio) < 1
                                         or int(outer_ratio) != outer_ratio):
             raise ValueError(f"outer_ratio must be an integer ≥ 1, got {outer_ratio!r}")
@@ -350,6 +373,7 @@ class ChargedDynamics:
             "time_step": self.time_step,
             "time_step_fixed": self.fixed_time_step is not None,
             "ewald_accuracy": self.ewald_accuracy,
+            "long_accuracy": self.long_accuracy,
             "mts": self.mts,
             "mts_ratio": self.mts_ratio,
             "mts_r_on": MTS_R_ON * self.sigma if self.mts else None,
