@@ -53,19 +53,26 @@ def test_batched_short_force_is_bitwise_the_one_pass_force(n, nu, skin):
     f1 = np.empty_like(pos)
     f2 = np.full_like(pos, np.nan)
     K.short_range_forces(pos, q, box, hs, hi, r_on, r_off, f1)
-    work = np.empty((5, hi.size + 3))
-    wj = np.empty(hi.size + 3, dtype=np.int64)
+    longest = int(np.max(np.diff(hs)))
     wst = np.empty(n + 1, dtype=np.int64)
-    m = K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work, wj, wst)
-    assert 0 < m < hi.size
-    np.testing.assert_array_equal(f1, f2)
+    # one block; blocks of about the longest row (many blocks, some rows exactly filling one)
+    for cap in (hi.size, longest, longest + 1, 2 * longest):
+        work = np.empty((5, cap))
+        wj = np.empty(cap, dtype=np.int64)
+        f2[:] = np.nan
+        m = K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work, wj, wst)
+        assert 0 < m < hi.size
+        np.testing.assert_array_equal(f1, f2)
     ref = _dense_short_forces(pos, q, box, r_on, r_off)
     scale = np.abs(ref).max()
     assert np.abs(f2 - ref).max() <= 1e-12 * scale
     # forces of a pair sum: the total is zero to round-off
     assert np.abs(f2.sum(axis=0)).max() <= 1e-12 * scale * n
-    with pytest.raises(ValueError, match="work arrays"):
-        K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work[:, :5], wj, wst)
+    with pytest.raises(ValueError, match="longer than the work arrays"):
+        K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2,
+                                     work[:, :longest - 1], wj, wst)
+    with pytest.raises(ValueError, match="wrong shape"):
+        K.short_range_forces_batched(pos, q, box, hs, hi, r_on, r_off, f2, work, wj, wst[:n])
 
 
 def test_mts_outer_call_accuracy():

@@ -47,6 +47,9 @@ MTS_R_OFF = 4.0
 #: µs per particle-step, medians of 3, once the list build had become 3× cheaper)
 SKIN_STEPS = 10.0
 SKIN_STEPS_MTS = 12.0
+#: pairs per block of the batched MTS short force (kernels.short_range_forces_batched; 256 to
+#: 16384 all within 5 %, 2048 best by a little at N = 10⁴)
+SHORT_BLOCK = 2048
 #: contact histogram: bins of width DR from σ to σ + N_HIST·DR
 HIST_DR = 0.01
 N_HIST = 20
@@ -238,9 +241,10 @@ class ChargedDynamics:
         self._f_start = self._nbr_start
         self._f_idx = self._nbr_idx
         self.list_rebuilds = 0
-        # work arrays of the batched short force (grown with the half list)
-        self._short_work = np.empty((5, 0))
-        self._short_work_j = np.empty(0, dtype=np.int64)
+        # work arrays of the batched short force (blocks of SHORT_BLOCK pairs, or the longest
+        # row of the half list)
+        self._short_work = np.empty((5, SHORT_BLOCK))
+        self._short_work_j = np.empty(SHORT_BLOCK, dtype=np.int64)
         self._short_work_start = np.empty(state.n_particles + 1, dtype=np.int64)
         self._coulomb_energy = 0.0
         self._f_inner = np.zeros_like(state.positions)
@@ -306,10 +310,10 @@ class ChargedDynamics:
             (self._f_start, self._f_idx, self._h_start, self._h_idx, self._nbr_start,
              self._nbr_idx) = K.build_mts_lists(pos, self.box, self.r_need + self.skin,
                                                 self.r_contact + self.skin)
-            m = self._h_idx.shape[0]
-            if self._short_work.shape[1] < m:
-                self._short_work = np.empty((5, 2 * m))
-                self._short_work_j = np.empty(2 * m, dtype=np.int64)
+            longest = int(np.max(np.diff(self._h_start))) if self._h_idx.size else 0
+            if self._short_work.shape[1] < longest:
+                self._short_work = np.empty((5, max(SHORT_BLOCK, 2 * longest)))
+                self._short_work_j = np.empty(self._short_work.shape[1], dtype=np.int64)
         else:
             start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
             self._nbr_start, self._nbr_idx = start, idx

@@ -1099,73 +1099,86 @@ def short_range_forces(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, force
 @njit(cache=True, error_model="numpy")
 def short_range_forces_batched(pos, charges, box, nbr_start, nbr_idx, r_on, r_off, forces,
                                work, work_j, work_start):
-    """The forces of :func:`short_range_forces` (bitwise the same) in three passes: the pairs
-    of the half list closer than r_off are gathered into ``work`` (5, ≥ len(nbr_idx)),
-    ``work_j`` (≥ len(nbr_idx)) and ``work_start`` (N + 1, CSR), their radial factors
-    qq (S/r² − S'/r)/r are computed in one branch-free loop that the compiler vectorises, and
-    the forces are added in the order of the list.  Returns the number of pairs within r_off
-    (the energy is not computed).
+    """The forces of :func:`short_range_forces` (bitwise the same), in blocks of consecutive
+    rows of the half list, each in three passes: the block's pairs closer than r_off are
+    gathered into ``work`` (5, C) and ``work_j`` (C) (C ≥ the longest row), their radial
+    factors qq (S/r² − S'/r)/r are computed in one branch-free loop that the compiler
+    vectorises, and the forces are added in the order of the list.  ``work_start`` (N + 1)
+    holds each row's start in its block.  Returns the number of pairs within r_off (the
+    energy is not computed).
 
     Why: the one-pass loop is bound by the scalar square root and divisions and by the
-    unpredictable r < r_off branch (about half of the listed pairs lie in the skin).
-    ``error_model="numpy"``: a division never raises (pairs have r ≥ σ > 0), which is what
-    lets the radial loop vectorise; the arithmetic is the same IEEE operations in the same
-    order as :func:`switch` and :func:`short_range_forces`, so every pair's force is too.
+    unpredictable r < r_off branch (about half of the listed pairs lie in the skin); blocks
+    of ~10³ pairs keep the work arrays in the L1/L2 cache.  ``error_model="numpy"``: a
+    division never raises (pairs have r ≥ σ > 0), which is what lets the radial loop
+    vectorise; the arithmetic is the same IEEE operations in the same order as
+    :func:`switch` and :func:`short_range_forces`, so every pair's force is too.
     """
     n = pos.shape[0]
-    if (work.shape[0] < 5 or work.shape[1] < nbr_idx.shape[0]
-            or work_j.shape[0] < nbr_idx.shape[0] or work_start.shape[0] < n + 1):
-        raise ValueError("short_range_forces_batched: work arrays smaller than the list")
+    cap = work.shape[1]
+    if work.shape[0] < 5 or work_j.shape[0] < cap or work_start.shape[0] < n + 1:
+        raise ValueError("short_range_forces_batched: work arrays of the wrong shape")
     r2off = r_off * r_off
+    w = r_off - r_on
     wx = work[0]
     wy = work[1]
     wz = work[2]
     wr = work[3]
     wq = work[4]
-    m = 0
-    work_start[0] = 0
-    for i in range(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        qi = charges[i]
-        for kk in range(nbr_start[i], nbr_start[i + 1]):
-            j = nbr_idx[kk]
-            x = _min_image(xi - pos[j, 0], box)
-            y = _min_image(yi - pos[j, 1], box)
-            z = _min_image(zi - pos[j, 2], box)
-            r2 = x * x + y * y + z * z
-            # written always, kept only if inside r_off (no branch on r2)
-            wx[m] = x
-            wy[m] = y
-            wz[m] = z
-            wr[m] = r2
-            wq[m] = qi * charges[j]
-            work_j[m] = j
-            m += r2 < r2off
-        work_start[i + 1] = m
-    w = r_off - r_on
-    for p in range(m):
-        r = math.sqrt(wr[p])
-        # switch(): x = 0 gives exactly (1, −0), x = 1 exactly (0, 0)
-        x = (r - r_on) / w
-        x = x if x > 0.0 else 0.0
-        x = x if x < 1.0 else 1.0
-        s = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
-        ds = -30.0 * x * x * (1.0 - x) * (1.0 - x) / w
-        wr[p] = wq[p] * (s / (r * r) - ds / r) / r
     forces[:, :] = 0.0
-    for i in range(n):
-        for p in range(work_start[i], work_start[i + 1]):
-            j = work_j[p]
-            fr = wr[p]
-            forces[i, 0] += fr * wx[p]
-            forces[i, 1] += fr * wy[p]
-            forces[i, 2] += fr * wz[p]
-            forces[j, 0] -= fr * wx[p]
-            forces[j, 1] -= fr * wy[p]
-            forces[j, 2] -= fr * wz[p]
-    return m
+    total = 0
+    i0 = 0
+    while i0 < n:
+        if nbr_start[i0 + 1] - nbr_start[i0] > cap:
+            raise ValueError("short_range_forces_batched: a list row is longer than the work "
+                             "arrays")
+        m = 0
+        i1 = i0
+        while i1 < n and m + nbr_start[i1 + 1] - nbr_start[i1] <= cap:
+            i = i1
+            work_start[i] = m
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            qi = charges[i]
+            for kk in range(nbr_start[i], nbr_start[i + 1]):
+                j = nbr_idx[kk]
+                x = _min_image(xi - pos[j, 0], box)
+                y = _min_image(yi - pos[j, 1], box)
+                z = _min_image(zi - pos[j, 2], box)
+                r2 = x * x + y * y + z * z
+                # written always, kept only if inside r_off (no branch on r2)
+                wx[m] = x
+                wy[m] = y
+                wz[m] = z
+                wr[m] = r2
+                wq[m] = qi * charges[j]
+                work_j[m] = j
+                m += r2 < r2off
+            i1 += 1
+        work_start[i1] = m
+        for p in range(m):
+            r = math.sqrt(wr[p])
+            # switch(): x = 0 gives exactly (1, −0), x = 1 exactly (0, 0)
+            x = (r - r_on) / w
+            x = x if x > 0.0 else 0.0
+            x = x if x < 1.0 else 1.0
+            s = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+            ds = -30.0 * x * x * (1.0 - x) * (1.0 - x) / w
+            wr[p] = wq[p] * (s / (r * r) - ds / r) / r
+        for i in range(i0, i1):
+            for p in range(work_start[i], work_start[i + 1]):
+                j = work_j[p]
+                fr = wr[p]
+                forces[i, 0] += fr * wx[p]
+                forces[i, 1] += fr * wy[p]
+                forces[i, 2] += fr * wz[p]
+                forces[j, 0] -= fr * wx[p]
+                forces[j, 1] -= fr * wy[p]
+                forces[j, 2] -= fr * wz[p]
+        total += m
+        i0 = i1
+    return total
 
 
 @njit(cache=True)
