@@ -94,3 +94,21 @@ def test_mts_outer_call_accuracy():
     for bad in (0.0, -1e-3, 0.5, float("nan")):
         with pytest.raises(ValueError, match="long_accuracy"):
             ChargedDynamics(s.copy(), mts=True, long_accuracy=bad)
+
+
+def test_neighbor_list_of_a_cluster_overflows_the_first_estimate():
+    """All particles in one corner of the box: far more pairs than the uniform-density
+    estimate the pair buffers are sized by (the search must retry, not lose pairs)."""
+    rng = np.random.default_rng(10)
+    box, n, rlist = 40.0, 400, 3.0
+    pos = rng.uniform(0.0, 5.0, size=(n, 3))
+    start, idx = K.build_neighbor_list(pos, box, rlist)
+    d = pos[:, None, :] - pos[None, :, :]
+    d -= box * np.round(d / box)
+    close = ((d**2).sum(-1) < rlist**2) & ~np.eye(n, dtype=bool)
+    expected_uniform = 4.0 / 3.0 * np.pi * rlist**3 * n / box**3 * n
+    assert close.sum() > 10 * expected_uniform
+    for i in range(n):
+        row = idx[start[i]:start[i + 1]]
+        assert row.size == len(set(row.tolist()))
+        assert set(row.tolist()) == set(np.flatnonzero(close[i]).tolist()), i

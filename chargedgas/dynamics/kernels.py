@@ -910,9 +910,13 @@ def _neighbor_pairs(pos, box, rlist):
     cap = int(n * (0.75 * expected + 4.0)) + 16
     m = 0
     for _attempt in range(2):
-        pi = np.empty(cap, dtype=np.int64)
-        pj = np.empty(cap, dtype=np.int64)
+        # every candidate is written (at slot m, or the spare slot cap once full) and kept by
+        # advancing m: no branch on the distance test, which is taken for ~1/4 of them at
+        # random
+        pi = np.empty(cap + 1, dtype=np.int64)
+        pj = np.empty(cap + 1, dtype=np.int64)
         m = 0
+        slot = 0
         for cx in range(nc):
             for cy in range(nc):
                 for cz in range(nc):
@@ -924,11 +928,10 @@ def _neighbor_pairs(pos, box, rlist):
                             x = xs[p] - xs[q]
                             y = ys[p] - ys[q]
                             z = zs[p] - zs[q]
-                            if x * x + y * y + z * z < r2max:
-                                if m < cap:
-                                    pi[m] = order[p]
-                                    pj[m] = order[q]
-                                m += 1
+                            pi[slot] = order[p]
+                            pj[slot] = order[q]
+                            m += x * x + y * y + z * z < r2max
+                            slot = min(m, cap)
                     for o in range(no):
                         ex, sx = _periodic_cell(cx + offs[o, 0], nc, box)
                         ey, sy = _periodic_cell(cy + offs[o, 1], nc, box)
@@ -944,11 +947,10 @@ def _neighbor_pairs(pos, box, rlist):
                                 x = px - xs[q]
                                 y = py - ys[q]
                                 z = pz - zs[q]
-                                if x * x + y * y + z * z < r2max:
-                                    if m < cap:
-                                        pi[m] = order[p]
-                                        pj[m] = order[q]
-                                    m += 1
+                                pi[slot] = order[p]
+                                pj[slot] = order[q]
+                                m += x * x + y * y + z * z < r2max
+                                slot = min(m, cap)
         if m <= cap:
             break
         cap = m
