@@ -91,6 +91,11 @@ def test_mts_outer_call_accuracy():
     assert ChargedDynamics(s.copy(), mts=True, long_accuracy=2e-4).coulomb.accuracy == 2e-4
     single = ChargedDynamics(s.copy(), mts=False, long_accuracy=2e-3)
     assert single.long_accuracy is None and single.coulomb.accuracy == 1e-4
+    from chargedgas.ewald import Ewald
+
+    own = Ewald(s.box_length, charges=s.charges, accuracy=1e-4)
+    given = ChargedDynamics(s.copy(), mts=True, coulomb=own)
+    assert given.coulomb is own and given.long_accuracy is None and own.accuracy == 1e-4
     for bad in (0.0, -1e-3, 0.5, float("nan")):
         with pytest.raises(ValueError, match="long_accuracy"):
             ChargedDynamics(s.copy(), mts=True, long_accuracy=bad)

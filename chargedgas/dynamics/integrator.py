@@ -141,7 +141,7 @@ class ChargedDynamics:
     long_accuracy : MTS only: the accuracy of the outer step's Ewald call (which gives the
         smooth part F_l = F_Ewald − F_s and the recorded Coulomb energy); ``None`` =
         max(ε, min(MTS_LONG_ACCURACY_FACTOR·ε, MTS_LONG_ACCURACY_MAX)), ε = ewald_accuracy
-        (see MTS_LONG_ACCURACY_FACTOR for why).  Ignored without MTS.
+        (see MTS_LONG_ACCURACY_FACTOR for why).  Ignored without MTS or with ``coulomb``.
     mts : multiple time stepping; ``None`` = on when the outer/inner ratio is ≥ 3 (ν ≲ 0.07).
     seed : seeds the thermostat's random numbers.
     coulomb : optional object with ``energy_forces(positions, charges) -> (E, F)`` used instead
@@ -210,7 +210,7 @@ class ChargedDynamics:
         self.mts = bool(mts)
         self.long_accuracy = None
         accuracy = self.ewald_accuracy
-        if self.mts:
+        if self.mts and coulomb is None:
             self.long_accuracy = (float(long_accuracy) if long_accuracy is not None else
                                   max(accuracy, min(MTS_LONG_ACCURACY_FACTOR * accuracy,
                                                     MTS_LONG_ACCURACY_MAX)))
