@@ -246,6 +246,75 @@ def test_two_spheres_above_the_barrier_touch_with_energy_conserving_speed():
 
 
 # ---------------------------------------------------------------------------------------
+# two spheres bouncing in a harmonic trap: the smooth rest's curvature at contact
+# ---------------------------------------------------------------------------------------
+class TrapCoulomb:
+    """E = q_i q_j/r (bare pair, minimum image) + Σ_i κ|r_i − c|²/2 (c the box centre): a
+    smooth rest of the force whose Hessian is exactly isotropic, tr Φ_i = 3κ, like the
+    isotropic part of Ewald's (4π q Q/V)."""
+
+    def __init__(self, box, kappa):
+        self.box, self.kappa = box, kappa
+
+    def energy_forces(self, positions, charges):
+        d = positions[0] - positions[1]
+        d -= self.box * np.round(d / self.box)
+        r = math.sqrt(d @ d)
+        qq = charges[0] * charges[1]
+        x = positions - 0.5 * self.box
+        f = -self.kappa * x
+        f[0] += qq * d / r**3
+        f[1] -= qq * d / r**3
+        return qq / r + 0.5 * self.kappa * np.sum(x * x), f
+
+    def hessian_trace(self, charges):
+        return np.full(len(charges), 3.0 * self.kappa)
+
+
+def _trap_bounces(h, curvature, kappa=2.4, q=2.0, until=400.0):
+    from chargedgas.dynamics import integrator
+
+    L = 20.0
+    saved = integrator.SMOOTH_CURVATURE
+    integrator.SMOOTH_CURVATURE = curvature
+    try:
+        pos = np.array([[L / 2 - 1.5, L / 2, L / 2], [L / 2 + 1.5, L / 2, L / 2]])
+        vel = np.array([[1.3, 0.1, 0.0], [-1.3, 0.0, 0.05]])
+        s = State(pos, vel, L, charges=np.array([q, q]))
+        dyn = ChargedDynamics(s, time_step=h, coulomb=TrapCoulomb(L, kappa), mts=False)
+        e0 = dyn.total_energy
+        c = dyn.advance(until)
+    finally:
+        integrator.SMOOTH_CURVATURE = saved
+    mu = 0.5
+    u_n = math.sqrt(2.0 * c.impact / (mu * c.collisions))  # RMS normal speed at contact
+    return (dyn.total_energy - e0) / c.collisions, u_n, c.collisions
+
+
+def test_curvature_of_the_smooth_rest_at_contact():
+    """Two spheres (q = 2) bouncing ≈ 220 times in a trap with tr Φ = 3κ, κ = 2.4 (ω_p²/3 at
+    ν = 0.15, Γ = 2), h = 0.04.  Without the curvature term the parabola's velocity at contact
+    lacks S̈ (t³/6 + h t²/4), S̈_n = −κ a_n (a_n the relative normal acceleration, at contact
+    2q²/d² − κd), which the collision turns into ⟨ΔE⟩ = −2μ u_n κ a_n h³/8 per bounce (⟨w3⟩ =
+    h³/8 over contact phases).  The term must remove most of that one-sign loss."""
+    h, kappa, q = 0.04, 2.4, 2.0
+    off, u_n, n = _trap_bounces(h, False, kappa, q)
+    on, _, _ = _trap_bounces(h, True, kappa, q)
+    assert n > 150
+    mu, a_n = 0.5, 2.0 * q * q - kappa  # relative normal acceleration at r = d
+    predicted = -2.0 * mu * u_n * kappa * a_n * h**3 / 8.0
+    # over the last step of the approach (u_n h ≈ 0.15 d) the pair force is 0.75–1 of its
+    # contact value, so the effective a_n is 0.75–1 of a_n(d); the O(h²) rest of the error
+    # (the 'on' value) is ≈ 0.1 of the prediction: measured/predicted ∈ [0.55, 1.1]
+    assert 0.55 < off / predicted < 1.1, (off, predicted, u_n)
+    # measured 0.8 → 0.1 of the prediction; the half step: the loss falls ∝ h³ (÷ 8; the
+    # O(h²) rest makes it ≈ 6)
+    assert abs(on) < 0.25 * abs(off), (on, off)
+    off2, _, _ = _trap_bounces(h / 2, False, kappa, q)
+    assert 4.5 < off / off2 < 9.0, (off, off2)
+
+
+# ---------------------------------------------------------------------------------------
 # no overlaps, energy conservation, time-step rule
 # ---------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
@@ -429,49 +498,66 @@ def test_thermostat_does_not_bias_contact_statistics():
 @pytest.fixture(scope="module")
 def nve_runs():
     """ν = 0.15, Γ = 2, N = 64, ≥ 50 collisions per particle at the default Δt and at Δt/2
-    from the same equilibrated state."""
+    from the same equilibrated state, and (negative control) at the default Δt with the
+    third-body kink correction off."""
+    from chargedgas.dynamics import integrator
+    from chargedgas.dynamics.nve_drift import drift_significance
+
     s0 = _equilibrated(64, 0.15, 2.0, seed=41)
     dt = ChargedDynamics(s0.copy()).time_step
     out = {}
-    for h in (dt, dt / 2):
+    for key, h in (("default", dt), ("half", dt / 2), ("no third-body kinks", dt)):
         s = s0.copy()
-        dyn = ChargedDynamics(s, time_step=h)
-        e0 = dyn.total_energy
-        chunks = []
-        while sum(c.collisions for c in chunks) < 25 * s.n_particles:  # 50 per particle
-            chunks.append(dyn.advance(s.time + 2.0))
+        integrator.THIRD_BODY_KINKS = key != "no third-body kinks"
+        try:
+            dyn = ChargedDynamics(s, time_step=h)
+            e0 = dyn.total_energy
+            chunks = []
+            while sum(c.collisions for c in chunks) < 25 * s.n_particles:  # 50 per particle
+                chunks.append(dyn.advance(s.time + 1.0))
+        finally:
+            integrator.THIRD_BODY_KINKS = True
         s.check(tolerance=1e-9)
         tot = np.concatenate([c.total for c in chunks])
         t = np.concatenate([c.times for c in chunks])
         t_mean = np.mean(np.concatenate([c.temperature for c in chunks]))
         per_particle = 2.0 * sum(c.collisions for c in chunks) / s.n_particles
         detrended = tot - np.polyval(np.polyfit(t, tot, 1), t)
-        out[h] = {"drift": (tot[-1] - e0) / (s.n_particles * t_mean),
-                  "fluct": np.std(tot) / (s.n_particles * t_mean),
-                  "fluct_detrended": np.std(detrended) / (s.n_particles * t_mean),
-                  "collisions_per_particle": per_particle}
+        ends = [e0] + [c.total[-1] for c in chunks]
+        out[key] = {"drift": (tot[-1] - e0) / (s.n_particles * t_mean),
+                    "fluct": np.std(tot) / (s.n_particles * t_mean),
+                    "fluct_detrended": np.std(detrended) / (s.n_particles * t_mean),
+                    "t": drift_significance(ends), "chunks": len(chunks),
+                    "collisions_per_particle": per_particle}
     return out
 
 
 def test_nve_drift_is_a_dt_squared_integration_error(nve_runs):
-    (h1, a), (_, b) = sorted(nve_runs.items(), reverse=True)
+    a, b = nve_runs["default"], nve_runs["half"]
     assert a["collisions_per_particle"] >= 50
-    # the residual drift is an integration error that falls at least ∝ Δt² (halving Δt: ÷ 4
-    # or more; an O(Δt) error would give ÷ 2), and small: −4.3e-5 T per collision per particle
-    # here, (−2.0 ± 0.7)e-5 over 6 starts (docs/dynamics.md).  The bound 1e-4 catches a
-    # regression to the uncorrected third-body kinks (−2.5e-4) or pair kink (≈ −4e-3)
+    # small: the drift of a run is a random walk of per-collision errors, ±2.5e-5 T per
+    # collision per particle run to run at the default Δt (96 starts, docs/dynamics.md); the
+    # bound 1e-4 (4 run-to-run σ) catches a regression to the uncorrected third-body kinks
+    # (−3.4e-4) or pair kink (≈ −4e-3)
     assert abs(a["drift"]) / a["collisions_per_particle"] < 1e-4, a
-    assert abs(a["drift"] / b["drift"]) > 2.5, (a, b)
-    # the fluctuation about the trend falls at least ∝ Δt² (÷ 4; measured ÷ 9.4: over 50
+    # the fluctuation about the trend falls at least ∝ Δt² (÷ 4; measured ÷ 9–12: over 50
     # collisions per particle it holds the random walk of the per-collision errors, which
-    # are now of higher order; the short-run Δt² law is test_no_overlap_and_energy_…)
+    # are of higher order; the short-run Δt² law is test_no_overlap_and_energy_…)
     assert a["fluct_detrended"] / b["fluct_detrended"] > 2.5, (a, b)
 
 
-@pytest.mark.xfail(strict=True, reason="known finding: at the default Δt a residual drift of "
-                   "≈ −4e-5 T per collision per particle (3× the fluctuation after 50 collisions "
-                   "per particle) remains; at Δt/2 the criterion holds (docs/dynamics.md, "
-                   "'Residual')")
 def test_nve_no_drift_beyond_noise(nve_runs):
-    for r in nve_runs.values():
-        assert abs(r["drift"]) <= 2.0 * r["fluct"], r
+    """No drift beyond noise over ≥ 50 collisions per particle: the mean energy change per
+    chunk (1 time unit, ≈ 2 collisions per particle) is zero within its standard error, t = mean/(s/√n) over the n chunk
+    increments (nve_drift.drift_significance).  Without a drift the increments are
+    independent (the per-collision errors are), t is ≈ Student-t with n − 1 ≥ 19 dof and
+    |t| ≤ 3 holds with ≥ 99 % probability.  (|E_end − E_0| ≤ 2 std(E), the criterion used
+    before, fails for a zero-mean random walk in a large fraction of runs: see
+    docs/dynamics.md, 'Residual'.)"""
+    for key in ("default", "half"):
+        r = nve_runs[key]
+        assert r["chunks"] >= 20, r
+        assert abs(r["t"]) <= 3.0, (key, r)
+    # the criterion has power: the one-sign loss of the uncorrected third-body kinks
+    # (−3.4e-4 T per collision per particle) gives t ≈ −11
+    assert nve_runs["no third-body kinks"]["t"] < -5.0, nve_runs["no third-body kinks"]

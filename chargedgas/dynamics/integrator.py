@@ -54,6 +54,9 @@ N_HIST = 20
 THIRD_BODY_KINKS = True
 #: MTS: collisions act on velocities holding only the due share of the outer half-kick
 OUTER_CONTACT_PHASE = True
+#: velocity at contact includes the smooth rest's curvature S̈ = −Φ·a (kernels.stream_step);
+#: off only to measure
+SMOOTH_CURVATURE = True
 
 
 @dataclass
@@ -129,7 +132,9 @@ class ChargedDynamics:
     mts : multiple time stepping; ``None`` = on when the outer/inner ratio is ≥ 3 (ν ≲ 0.07).
     seed : seeds the thermostat's random numbers.
     coulomb : optional object with ``energy_forces(positions, charges) -> (E, F)`` used instead
-        of ``Ewald`` (tests use plain references).
+        of ``Ewald`` (tests use plain references).  If it also has ``hessian_trace(charges)
+        -> tr ∂²E/∂r_i²`` per particle, that is used for the isotropic rest of the force
+        Hessian at collisions (default: Ewald's 4π q_i Q/V).
     thermostat : optional :class:`BussiThermostat` applied at every outer step end.
     outer_ratio : force the MTS outer/inner ratio k (default: the rule of ``mts_ratio``).
     ewald_threads : numba threads of the Ewald sum (default 1: state points run in parallel
@@ -229,11 +234,20 @@ class ChargedDynamics:
         self._h_prev = 0.0
         # third-body kinks: isotropic Hessian of the Coulomb force not covered pair by pair
         # (kernels.stream_step); with MTS the list carries the whole inner force
+        # (a ``coulomb`` object may say tr Φ_i itself through ``hessian_trace(charges)``; the
+        # default is Ewald's, 4π q_i Q/V from the neutralising background)
         q_tot = float(np.sum(state.charges))
         self._hess_iso = np.zeros(state.n_particles)
         if self.charged and not self.mts:
-            self._hess_iso = (4.0 * math.pi * state.charges * q_tot
-                              / (3.0 * state.volume * state.masses))
+            trace = getattr(coulomb, "hessian_trace", None)
+            if trace is None:
+                tr = 4.0 * math.pi * state.charges * q_tot / state.volume
+            else:
+                tr = np.broadcast_to(np.asarray(trace(state.charges), dtype=float),
+                                     (state.n_particles,))
+                if not np.all(np.isfinite(tr)):
+                    raise ValueError("coulomb.hessian_trace(charges) must be finite")
+            self._hess_iso = np.array(tr / (3.0 * state.masses), dtype=float)
         self._set_skin(self.time_step)
         self._rebuild()
         self._compute_forces_initial()
@@ -400,7 +414,7 @@ class ChargedDynamics:
                 acc_out, pos0, done, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                 self._log_pc, self._log_dv, log_n, status, self._fdot, self._pos_prev,
                 self._h_prev, self._f_start, self._f_idx, kink_dv, self._hess_iso,
-                THIRD_BODY_KINKS, tshift, acc_long, tau0, big_h)
+                THIRD_BODY_KINKS, tshift, acc_long, tau0, big_h, SMOOTH_CURVATURE)
             if status[0] == 0:
                 break
             done += t_stop

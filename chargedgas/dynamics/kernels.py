@@ -423,6 +423,7 @@ def stream_step(
     acc_long,
     tau_offset,
     big_h,
+    curvature,
 ):
     """Fly all particles on their parabolas for local time h, processing every hard-sphere
     collision in time order with the engine's restitution/TC rule.
@@ -450,6 +451,16 @@ def stream_step(
     ``pos_prev`` the positions at the previous step start; h_prev = 0 switches it off), added
     to v_i before the collision and logged in ``log_dv`` to be taken off again at the step end,
     so that the step's total impulse is unchanged.
+
+    Curvature of the smooth rest (``curvature``).  The backward difference is Ṡ at −h_prev/2,
+    and S also bends within the step: S̈_i = −Σ_k Φ_ik·(a_i − a_k) + (terms in ∇Φ:vv, of no
+    definite sign), and near a contact a_i holds the pair force P_ij/m_i along n̂, so n̂·Φ_i·a_i
+    has the sign of tr Φ_i (> 0 with Ewald's background).  The parabola's velocity at contact
+    then lacks M = S̈ (t_c³/6 + h_prev t_c²/4); the collision reverses that normal-velocity
+    error and the step ends with 2M along n̂: an energy loss of one sign, O(h³) per collision
+    (in a harmonic trap, tr Φ = 3κ: ⟨ΔE⟩ ≈ −2μ u_n κ a_n h³/8 per collision, a_n the pair
+    force's relative acceleration).  M is added before the collision with the Ṡ shift and,
+    like it, taken off at the step end (:func:`_curvature_shift`).
 
     Third-body kinks (``third_body``).  The velocity jump Δv_i of a collision also kinks in
     time every other force on i: dS_i/dt jumps by −Φ_i·Δv_i, Φ_i = ∂²V/∂r_i² of all pair
@@ -483,6 +494,8 @@ def stream_step(
     rij = np.empty(3)
     dvi = np.empty(3)
     dvj = np.empty(3)
+    cvi = np.zeros(3)
+    cvj = np.zeros(3)
     # marks of the pairs logged in this step (per event), partners whose course changed
     mark = np.full(n, -1, dtype=np.int64)
     markj = np.full(n, -1, dtype=np.int64)
@@ -622,9 +635,22 @@ def stream_step(
                 # the smooth rest's Ṡ t²/2 is brought up to date from the particle's last event
                 wi = 0.5 * (tc * tc - tshift[i] * tshift[i])
                 wj = 0.5 * (tc * tc - tshift[j] * tshift[j])
+                if curvature:
+                    # the rest's own curvature S̈ = −Φ·a, driven mostly by the pair force's
+                    # acceleration along n̂ (one sign: the collision reverses the error)
+                    w3c = (tc * tc * tc - tshift[i] ** 3) / 6.0
+                    w3p = 0.25 * h_prev * (tc * tc - tshift[i] * tshift[i])
+                    _curvature_shift(i, t, w3c, w3p, 0.25 / masses[i], dp, pos, vel, acc, tref,
+                                     masses, charges, box, f_start, f_idx, r_on, r_off,
+                                     hess_iso, mark, stamp, cvi)
+                    w3c = (tc * tc * tc - tshift[j] ** 3) / 6.0
+                    w3p = 0.25 * h_prev * (tc * tc - tshift[j] * tshift[j])
+                    _curvature_shift(j, t, w3c, w3p, -0.25 / masses[j], dp, pos, vel, acc, tref,
+                                     masses, charges, box, f_start, f_idx, r_on, r_off,
+                                     hess_iso, markj, stamp, cvj)
                 for k in range(3):
-                    xi = wi * (fdot[i, k] - pdot[k] - sdi[k]) / masses[i]
-                    xj = wj * (fdot[j, k] + pdot[k] - sdj[k]) / masses[j]
+                    xi = wi * (fdot[i, k] - pdot[k] - sdi[k]) / masses[i] + cvi[k]
+                    xj = wj * (fdot[j, k] + pdot[k] - sdj[k]) / masses[j] + cvj[k]
                     log_dv[m, k] += xi
                     log_dv[m, 3 + k] += xj
                     vel[i, k] += xi
@@ -775,6 +801,43 @@ def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_star
         kink_dv[k, 2] -= wk * hz
     for c in range(3):
         kink_dv[p, c] += w * hess_iso[p] * dvp[c]
+
+
+@njit(cache=True)
+def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, charges, box,
+                     f_start, f_idx, r_on, r_off, hess_iso, mark, stamp, out):
+    """Velocity the parabola lacks at a contact from the curvature of p's smooth rest S_p:
+    ``out`` = [S̈_c w3c + S̈_p w3p]/m_p, S̈ = −Σ_k Φ_pk·(a_p − a_k) − m_p hess_iso_p a_p (the
+    third-derivative terms ∇Φ:vv are left out: integrating the listed pairs exactly along the
+    flight, which includes them, gave a one-sign loss of its own, docs/dynamics.md).  w3c = t_c³/6 is the
+    weight of this step's S̈ (a_p^c = ``acc``_p + ``dp_sign``·dp, dp_sign = ±1/(4m_p): the
+    pair force P(t) linear from P(0) to P(t_c), whose triple time integral weights its change
+    by 1/4), w3p = h_prev t_c²/4 the bias of the backward-difference Ṡ (the previous step's
+    S̈, a_p = ``acc``_p).  Pairs with mark[k] == stamp are skipped (see :func:`stream_step`)."""
+    dtp = t - tref[p]
+    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
+    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
+    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    b = np.empty(3)
+    for c in range(3):
+        b[c] = w3c * (acc[p, c] + dp_sign * dp[c]) + w3p * acc[p, c]
+        out[c] = -hess_iso[p] * b[c]
+    wsum = w3c + w3p
+    rel = np.empty(3)
+    for kk in range(f_start[p], f_start[p + 1]):
+        k = f_idx[kk]
+        if mark[k] == stamp:
+            continue
+        dtk = t - tref[k]
+        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
+        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
+        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        for c in range(3):
+            rel[c] = b[c] - wsum * acc[k, c]
+        hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, rel)
+        out[0] -= hx / masses[p]
+        out[1] -= hy / masses[p]
+        out[2] -= hz / masses[p]
 
 
 @njit(cache=True)
