@@ -548,12 +548,12 @@ def test_nve_drift_is_a_dt_squared_integration_error(nve_runs):
 
 def test_nve_no_drift_beyond_noise(nve_runs):
     """No drift beyond noise over ≥ 50 collisions per particle: the mean energy change per
-    chunk (1 time unit, ≈ 2 collisions per particle) is zero within its standard error, t = mean/(s/√n) over the n chunk
-    increments (nve_drift.drift_significance).  Without a drift the increments are
-    independent (the per-collision errors are), t is ≈ Student-t with n − 1 ≥ 19 dof and
-    |t| ≤ 3 holds with ≥ 99 % probability.  (|E_end − E_0| ≤ 2 std(E), the criterion used
-    before, fails for a zero-mean random walk in a large fraction of runs: see
-    docs/dynamics.md, 'Residual'.)"""
+    chunk (1 time unit, ≈ 2 collisions per particle) is zero within its standard error,
+    t = mean/(s/√n) over the n chunk increments (nve_drift.drift_significance).  Without a
+    drift the increments are independent (the per-collision errors are), t is ≈ Student-t
+    with n − 1 ≥ 19 dof and |t| ≤ 3 holds with ≥ 99 % probability.  (|E_end − E_0| ≤
+    2 std(E), the criterion used before, fails for a zero-mean random walk in about half of
+    the runs: docs/dynamics.md, 'Residual'.)"""
     for key in ("default", "half"):
         r = nve_runs[key]
         assert r["chunks"] >= 20, r

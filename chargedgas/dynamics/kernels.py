@@ -807,13 +807,14 @@ def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_star
 def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, charges, box,
                      f_start, f_idx, r_on, r_off, hess_iso, mark, stamp, out):
     """Velocity the parabola lacks at a contact from the curvature of p's smooth rest S_p:
-    ``out`` = [S̈_c w3c + S̈_p w3p]/m_p, S̈ = −Σ_k Φ_pk·(a_p − a_k) − m_p hess_iso_p a_p (the
-    third-derivative terms ∇Φ:vv are left out: integrating the listed pairs exactly along the
-    flight, which includes them, gave a one-sign loss of its own, docs/dynamics.md).  w3c = t_c³/6 is the
-    weight of this step's S̈ (a_p^c = ``acc``_p + ``dp_sign``·dp, dp_sign = ±1/(4m_p): the
-    pair force P(t) linear from P(0) to P(t_c), whose triple time integral weights its change
-    by 1/4), w3p = h_prev t_c²/4 the bias of the backward-difference Ṡ (the previous step's
-    S̈, a_p = ``acc``_p).  Pairs with mark[k] == stamp are skipped (see :func:`stream_step`)."""
+    ``out`` = [S̈_c w3c + S̈_p w3p]/m_p, S̈ = −Σ_k Φ_pk·(a_p − a_k) − m_p hess_iso_p a_p.
+    w3c = t_c³/6 weights this step's S̈, with a_p^c = ``acc``_p + ``dp_sign``·dp (dp_sign =
+    ±1/(4 m_p): the pair force P(t) linear from P(0) to P(t_c), whose triple time integral
+    weights its change by 1/4); w3p = h_prev t_c²/4 is the bias of the backward-difference Ṡ
+    (the previous step's S̈, a_p = ``acc``_p).  The third-derivative terms ∇Φ:vv are left
+    out: integrating the listed pairs exactly along the flight, which includes them, gave a
+    one-sign loss of its own (docs/dynamics.md).  Pairs with mark[k] == stamp are skipped
+    (see :func:`stream_step`)."""
     dtp = t - tref[p]
     rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
     rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
