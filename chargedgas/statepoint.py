@@ -90,6 +90,7 @@ class StatePointResult:
     energy_fluctuation: float = 0.0
     reached_target: bool = True
     production_chunks: int = 0
+    production: str = "thermostat"
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -217,6 +218,7 @@ def run_state_point(
     mts: bool | None = None,
     progress: bool = False,
     max_collisions: int | None = None,
+    production: str = "thermostat",
 ) -> StatePointResult:
     """Equilibrium contact value of charged elastic hard spheres at (ν, Γ) (module docstring).
 
@@ -225,8 +227,12 @@ def run_state_point(
     estimator at which production stops; ``max_collisions`` (default
     ``PRODUCTION_COLLISION_FACTOR``/target_error²) caps production reproducibly and
     ``max_wall_seconds`` caps the whole run as a machine-dependent safety net (module
-    docstring, "Caps").
+    docstring, "Caps").  ``production``: ``"thermostat"`` (weak Bussi rescaling, τ =
+    PRODUCTION_TAU; the study's choice) or ``"nve"`` (microcanonical; ``energy_drift``
+    then is the whole change of E_kin + E_C).
     """
+    if production not in ("thermostat", "nve"):
+        raise ValueError(f"production must be 'thermostat' or 'nve', got {production!r}")
     nu = _check("packing_fraction", packing_fraction, 0.0, 0.49, lo_open=True)
     gamma = _check("coupling", coupling, 0.0)
     if isinstance(n_particles, bool) or int(n_particles) != n_particles or n_particles < 2:
@@ -263,11 +269,14 @@ def run_state_point(
     t_eq = state.time
     outer = dyn.time_step * dyn.mts_ratio
 
-    # --- production with a weak thermostat ------------------------------------------------
-    # (microcanonical runs drift in T by the integrator's residual O(Δt²) error per collision,
-    # tens of percent over thousands of collisions per particle; Bussi rescaling with
-    # τ = PRODUCTION_TAU does not bias the contact statistics — slow test in test_dynamics)
-    dyn.thermostat = BussiThermostat(temperature, tau=PRODUCTION_TAU, seed=int(seed) + 104729)
+    # --- production with a weak thermostat (or microcanonical) -----------------------------
+    # (Bussi rescaling with τ = PRODUCTION_TAU does not bias the contact statistics — slow test
+    # in test_dynamics — and holds T fixed against the integrator's residual drift, larger
+    # with MTS: docs/dynamics.md)
+    dyn.thermostat = None
+    if production == "thermostat":
+        dyn.thermostat = BussiThermostat(temperature, tau=PRODUCTION_TAU,
+                                         seed=int(seed) + 104729)
     g_guess = float(theory.g_chs_model(nu, gamma))
     omega = float(theory.enskog_collision_frequency(nu, temperature, g=max(g_guess, 1e-3)))
     prod_chunk = 2.0 * COLLISIONS_PER_CHUNK / (n_particles * omega)
@@ -339,6 +348,7 @@ def run_state_point(
         energy_fluctuation=float(np.std(totals) / kin_scale),
         reached_target=reached,
         production_chunks=len(chunks),
+        production=production,
     )
     if capped_by is None:
         capped_by = eq_info["stopped_by"]

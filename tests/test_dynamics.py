@@ -553,7 +553,7 @@ def test_nve_no_drift_beyond_noise(nve_runs):
     drift the increments are independent (the per-collision errors are), t is ≈ Student-t
     with n − 1 ≥ 19 dof and |t| ≤ 3 holds with ≥ 99 % probability.  (|E_end − E_0| ≤
     2 std(E), the criterion used before, fails for a zero-mean random walk in about half of
-    the runs: docs/dynamics.md, 'Residual'.)"""
+    the runs: docs/dynamics.md, 'The drift criterion'.)"""
     for key in ("default", "half"):
         r = nve_runs[key]
         assert r["chunks"] >= 20, r

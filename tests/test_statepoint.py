@@ -97,6 +97,24 @@ def test_bad_input():
         run_state_point(0.1, 1.0, n_particles=32, max_collisions=0)
 
 
+def test_microcanonical_production():
+    """production='nve': no thermostat, the three identities still agree, and the energy
+    drift over the run is the integrator's random walk: sd ≈ 1e-3 T per particle over 50
+    collisions per particle at this state (96 starts, docs/dynamics.md), ∝ √collisions; the
+    bound 4e-3 is ≥ 4 sd here and catches a regression to the uncorrected third-body kinks
+    (−3.4e-4 T per collision per particle, i.e. ≈ −7e-3 over ≈ 20 collisions per particle)."""
+    d = run_state_point(0.15, 2.0, n_particles=80, seed=3, target_error=0.04,
+                        production="nve").to_dict()
+    assert d["production"] == "nve" and d["reached_target"]
+    cpp = 2.0 * d["collisions"] / d["n_particles"]
+    assert cpp >= 10
+    assert abs(d["energy_drift"]) < 4e-3, d["energy_drift"]
+    ok, info = _agree(d, "collisions", "virial")
+    assert ok, info
+    with pytest.raises(ValueError, match="production"):
+        run_state_point(0.1, 1.0, n_particles=32, production="microcanonical")
+
+
 def test_collision_cap_is_reproducible():
     """A run ended by the (simulated) collision cap, not by the wall clock, is the same
     number for the same seed; the cap overshoots by less than one production chunk

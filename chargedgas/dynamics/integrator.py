@@ -54,6 +54,10 @@ N_HIST = 20
 THIRD_BODY_KINKS = True
 #: MTS: collisions act on velocities holding only the due share of the outer half-kick
 OUTER_CONTACT_PHASE = True
+#: MTS: ... including the long part's change over the outer step, Ḟ_l τ²/2 (backward difference)
+OUTER_CONTACT_RATE = True
+#: MTS: correct the long part's kinks at collisions on the outer step (kernels._long_kinks)
+LONG_KINKS = True
 #: velocity at contact includes the smooth rest's curvature S̈ = −Φ·a (kernels.stream_step);
 #: off only to measure
 SMOOTH_CURVATURE = True
@@ -227,6 +231,8 @@ class ChargedDynamics:
         self._fdot = np.zeros_like(state.positions)
         self._zero_acc = np.zeros_like(state.positions)
         self._acc_long = self._zero_acc
+        self._rate_long = self._zero_acc
+        self._outer_steps = 0
         self._kink_dv = np.zeros_like(state.positions)
         self._tshift = np.zeros(state.n_particles)
         self._pos_bufs = (np.empty_like(state.positions), np.empty_like(state.positions))
@@ -238,6 +244,9 @@ class ChargedDynamics:
         # default is Ewald's, 4π q_i Q/V from the neutralising background)
         q_tot = float(np.sum(state.charges))
         self._hess_iso = np.zeros(state.n_particles)
+        self._hess_iso_long = (4.0 * math.pi * state.charges * q_tot
+                               / (3.0 * state.volume * state.masses))
+        self._kink_long = np.zeros_like(state.positions)
         if self.charged and not self.mts:
             trace = getattr(coulomb, "hessian_trace", None)
             if trace is None:
@@ -414,7 +423,9 @@ class ChargedDynamics:
                 acc_out, pos0, done, r_on, r_off, self._log_ij, self._log_t, self._log_p0,
                 self._log_pc, self._log_dv, log_n, status, self._fdot, self._pos_prev,
                 self._h_prev, self._f_start, self._f_idx, kink_dv, self._hess_iso,
-                THIRD_BODY_KINKS, tshift, acc_long, tau0, big_h, SMOOTH_CURVATURE)
+                THIRD_BODY_KINKS, tshift, acc_long, tau0, big_h, SMOOTH_CURVATURE,
+                self._rate_long if OUTER_CONTACT_PHASE else self._zero_acc,
+                self.mts and LONG_KINKS, self._kink_long, self._hess_iso_long)
             if status[0] == 0:
                 break
             done += t_stop
@@ -463,8 +474,15 @@ class ChargedDynamics:
         if self.mts:
             t1 = _walltime.perf_counter()
             self._coulomb_energy, f = self._ewald()
-            self._f_outer = f - self._f_inner
+            f_outer = f - self._f_inner
+            if OUTER_CONTACT_RATE and self._outer_steps > 0:
+                # backward-difference rate of the long part, for the next contacts
+                self._rate_long = (f_outer - self._f_outer) / (big_h * st.masses[:, None])
+            self._f_outer = f_outer
+            self._outer_steps += 1
             K.kick(st.velocities, self._f_outer, st.masses, 0.5 * big_h)
+            K.add_in_place(st.velocities, self._kink_long)
+            self._kink_long[:] = 0.0
             timing[0] += _walltime.perf_counter() - t1
 
     def advance(self, until: float) -> ChunkResult:

@@ -424,6 +424,10 @@ def stream_step(
     tau_offset,
     big_h,
     curvature,
+    rate_long,
+    long_kinks,
+    kink_long,
+    hess_iso_long,
 ):
     """Fly all particles on their parabolas for local time h, processing every hard-sphere
     collision in time order with the engine's restitution/TC rule.
@@ -496,6 +500,8 @@ def stream_step(
     dvj = np.empty(3)
     cvi = np.zeros(3)
     cvj = np.zeros(3)
+    shi = np.zeros(3)
+    shj = np.zeros(3)
     # marks of the pairs logged in this step (per event), partners whose course changed
     mark = np.full(n, -1, dtype=np.int64)
     markj = np.full(n, -1, dtype=np.int64)
@@ -674,18 +680,25 @@ def stream_step(
                 log_pc[m, 2] = pcz
                 log_n[0] = m + 1
         # MTS: the outer half-kick gave every velocity F_l H/2 at the outer step start, of
-        # which only F_l τ is due at the contact (τ from the outer step start): the collision
-        # acts on the velocity without the rest, which is given back right after it
-        wl = tau_offset + tc - 0.5 * big_h
+        # which only ∫F_l ≈ F_l τ + Ḟ_l τ²/2 is due at the contact (τ from the outer step
+        # start): the collision acts on the velocity without the rest, which is given back
+        # right after it
+        tau = tau_offset + tc
+        wl = tau - 0.5 * big_h
+        wq = 0.5 * tau * tau
         # (not if that would make an approaching pair look separating: it must collide)
         ul = 0.0
         for k in range(3):
-            ul += (vel[i, k] - vel[j, k] + wl * (acc_long[i, k] - acc_long[j, k])) * rij[k]
+            shi[k] = wl * acc_long[i, k] + wq * rate_long[i, k]
+            shj[k] = wl * acc_long[j, k] + wq * rate_long[j, k]
+            ul += (vel[i, k] - vel[j, k] + shi[k] - shj[k]) * rij[k]
         if ul >= 0.0:
-            wl = 0.0
+            for k in range(3):
+                shi[k] = 0.0
+                shj[k] = 0.0
         for k in range(3):
-            vel[i, k] += wl * acc_long[i, k]
-            vel[j, k] += wl * acc_long[j, k]
+            vel[i, k] += shi[k]
+            vel[j, k] += shj[k]
         e = effective_restitution(t_global + t, last_coll[i], last_coll[j], restitution,
                                   contact_duration)
         # μ u²/2 before the collision, for the per-collision loss statistics
@@ -700,14 +713,21 @@ def stream_step(
         for k in range(3):
             dvi[k] = vel[i, k] - dvi[k]
             dvj[k] = vel[j, k] - dvj[k]
-            vel[i, k] -= wl * acc_long[i, k]
-            vel[j, k] -= wl * acc_long[j, k]
+            vel[i, k] -= shi[k]
+            vel[j, k] -= shj[k]
         if third_body and qq != 0.0 and virial > 0.0:
             w = 0.5 * tc * (t_offset + h - tc)
             _third_body_kinks(i, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
                               f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp)
             _third_body_kinks(j, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
                               f_idx, r_on, r_off, dvj, kink_dv, hess_iso, markj, stamp)
+        if long_kinks and qq != 0.0 and virial > 0.0 and big_h > 0.0:
+            # MTS: the same for the long part F_l = F − F_s on the outer trapezoid
+            wl2 = 0.5 * tau * (big_h - tau)
+            _long_kinks(i, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
+                        r_on, r_off, dvi, kink_long, hess_iso_long)
+            _long_kinks(j, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
+                        r_on, r_off, dvj, kink_long, hess_iso_long)
         if virial > 0.0:
             mu = masses[i] * masses[j] / (masses[i] + masses[j])
             acc_out[ACC_COLLISIONS] += 1.0
@@ -839,6 +859,44 @@ def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, c
         out[0] -= hx / masses[p]
         out[1] -= hy / masses[p]
         out[2] -= hz / masses[p]
+
+
+@njit(cache=True)
+def _long_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx, r_on,
+                r_off, dvp, kink_long, hess_iso_long):
+    """MTS: add the outer trapezoid's missed impulse w·Φ_l·Δv_p (w = τ(H − τ)/2) of the long
+    part F_l = F − F_s to ``kink_long``: pair by pair over p's force list with Φ_l = Φ_bare −
+    Φ_switched (zero inside r_on; recoil on each k), plus the neutralising background's
+    isotropic 4π q_p Q/(3 V m_p) = ``hess_iso_long``_p (pairs beyond the list: bare, traceless,
+    left out)."""
+    dtp = t - tref[p]
+    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
+    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
+    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    wp = w / masses[p]
+    for kk in range(f_start[p], f_start[p + 1]):
+        k = f_idx[kk]
+        dtk = t - tref[k]
+        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
+        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
+        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        if x * x + y * y + z * z <= r_on * r_on:
+            continue
+        qq = charges[p] * charges[k]
+        bx, by, bz = pair_hessian_dot(x, y, z, qq, math.inf, math.inf, dvp)
+        sx, sy, sz = pair_hessian_dot(x, y, z, qq, r_on, r_off, dvp)
+        hx = bx - sx
+        hy = by - sy
+        hz = bz - sz
+        wk = w / masses[k]
+        kink_long[p, 0] += wp * hx
+        kink_long[p, 1] += wp * hy
+        kink_long[p, 2] += wp * hz
+        kink_long[k, 0] -= wk * hx
+        kink_long[k, 1] -= wk * hy
+        kink_long[k, 2] -= wk * hz
+    for c in range(3):
+        kink_long[p, c] += w * hess_iso_long[p] * dvp[c]
 
 
 @njit(cache=True)

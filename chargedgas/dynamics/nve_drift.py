@@ -14,7 +14,10 @@ the drift's significance t of :func:`drift_significance` (increments between chu
 ``--variants``: ``on`` = the integrator as is, ``off`` = third-body kink correction switched
 off (``integrator.THIRD_BODY_KINKS``), ``no-outer`` = MTS contact-phase shift switched off
 (``integrator.OUTER_CONTACT_PHASE``), ``no-curvature`` = the smooth rest's curvature
-term at contact switched off (``integrator.SMOOTH_CURVATURE``).
+term at contact switched off (``integrator.SMOOTH_CURVATURE``), ``no-outer-rate`` = MTS: the
+long part's rate Ḟ_l τ²/2 left out of the contact velocity (``integrator.OUTER_CONTACT_RATE``),
+``no-long-kinks`` = MTS: the long part's kink correction off (``integrator.LONG_KINKS``),
+``no-long`` = both off.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ from chargedgas.dynamics import integrator as _integ
 from chargedgas.dynamics.integrator import ChargedDynamics
 from chargedgas.dynamics.thermostat import BussiThermostat
 
-VARIANTS = ("on", "off", "no-outer", "no-curvature")
+VARIANTS = ("on", "off", "no-outer", "no-curvature", "no-outer-rate", "no-long-kinks",
+            "no-long")
 #: length of the chunks between which the energy increments are taken (time units)
 CHUNK = 2.0
 
@@ -77,7 +81,8 @@ def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, couplin
         ChargedDynamics(s, mts=mts, thermostat=BussiThermostat(1.0, 0.1, seed=100 + r)).advance(
             s.time + 3.0)
         initial.append(s.copy())
-    saved = _integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE, _integ.SMOOTH_CURVATURE
+    saved = (_integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE, _integ.SMOOTH_CURVATURE,
+             _integ.OUTER_CONTACT_RATE, _integ.LONG_KINKS)
     rows = []
     try:
         for fac in factors:
@@ -85,6 +90,8 @@ def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, couplin
                 _integ.THIRD_BODY_KINKS = variant != "off"
                 _integ.OUTER_CONTACT_PHASE = variant != "no-outer"
                 _integ.SMOOTH_CURVATURE = variant != "no-curvature"
+                _integ.OUTER_CONTACT_RATE = variant not in ("no-outer-rate", "no-long")
+                _integ.LONG_KINKS = variant not in ("no-long-kinks", "no-long")
                 per, ratio, fluct, tstat = [], [], [], []
                 for st in initial:
                     x = st.copy()
@@ -119,8 +126,8 @@ def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, couplin
                     "fraction_abs_t_over_3": float(np.mean(np.abs(tstat) > 3.0)),
                 })
     finally:
-        (_integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE,
-         _integ.SMOOTH_CURVATURE) = saved
+        (_integ.THIRD_BODY_KINKS, _integ.OUTER_CONTACT_PHASE, _integ.SMOOTH_CURVATURE,
+         _integ.OUTER_CONTACT_RATE, _integ.LONG_KINKS) = saved
     return rows
 
 
