@@ -245,6 +245,24 @@ def test_two_spheres_above_the_barrier_touch_with_energy_conserving_speed():
     assert 12.0 < rms[0] / rms[1] < 22.0, rms
 
 
+def test_pair_hessian_is_minus_the_derivative_of_the_pair_force():
+    """Φ·dv (kernels.pair_hessian_dot, used by the kink and curvature corrections) equals
+    −d/dε P(r + ε dv) (central differences, ε = 1e-5: error ~ ε² |P‴| ≈ 1e-9), for the bare
+    Coulomb pair and the MTS switched pair [2, 4], inside, across and beyond the switch."""
+    rng = np.random.default_rng(4)
+    eps = 1e-5
+    for r_on, r_off in ((math.inf, math.inf), (2.0, 4.0)):
+        for r in (1.0, 1.7, 2.3, 3.0, 3.9, 4.5):
+            n = rng.normal(size=3)
+            x = r * n / np.linalg.norm(n)
+            dv = rng.normal(size=3)
+            got = np.array(K.pair_hessian_dot(*x, 3.0, r_on, r_off, dv))
+            fp = np.array(K.pair_force(*(x + eps * dv), 3.0, r_on, r_off))
+            fm = np.array(K.pair_force(*(x - eps * dv), 3.0, r_on, r_off))
+            np.testing.assert_allclose(got, -(fp - fm) / (2 * eps), rtol=1e-6, atol=1e-8,
+                                       err_msg=f"r = {r}, switch [{r_on}, {r_off}]")
+
+
 # ---------------------------------------------------------------------------------------
 # two spheres bouncing in a harmonic trap: the smooth rest's curvature at contact
 # ---------------------------------------------------------------------------------------
