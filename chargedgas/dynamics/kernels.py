@@ -423,6 +423,11 @@ def stream_step(
     acc_long,
     tau_offset,
     big_h,
+    curvature,
+    rate_long,
+    long_kinks,
+    kink_long,
+    hess_iso_long,
 ):
     """Fly all particles on their parabolas for local time h, processing every hard-sphere
     collision in time order with the engine's restitution/TC rule.
@@ -450,6 +455,16 @@ def stream_step(
     ``pos_prev`` the positions at the previous step start; h_prev = 0 switches it off), added
     to v_i before the collision and logged in ``log_dv`` to be taken off again at the step end,
     so that the step's total impulse is unchanged.
+
+    Curvature of the smooth rest (``curvature``).  The backward difference is Ṡ at −h_prev/2,
+    and S also bends within the step: S̈_i = −Σ_k Φ_ik·(a_i − a_k) + (terms in ∇Φ:vv, of no
+    definite sign), and near a contact a_i holds the pair force P_ij/m_i along n̂, so n̂·Φ_i·a_i
+    has the sign of tr Φ_i (> 0 with Ewald's background).  The parabola's velocity at contact
+    then lacks M = S̈ (t_c³/6 + h_prev t_c²/4); the collision reverses that normal-velocity
+    error and the step ends with 2M along n̂: an energy loss of one sign, O(h³) per collision
+    (in a harmonic trap, tr Φ = 3κ: ⟨ΔE⟩ ≈ −2μ u_n κ a_n h³/8 per collision, a_n the pair
+    force's relative acceleration).  M is added before the collision with the Ṡ shift and,
+    like it, taken off at the step end (:func:`_curvature_shift`).
 
     Third-body kinks (``third_body``).  The velocity jump Δv_i of a collision also kinks in
     time every other force on i: dS_i/dt jumps by −Φ_i·Δv_i, Φ_i = ∂²V/∂r_i² of all pair
@@ -483,6 +498,10 @@ def stream_step(
     rij = np.empty(3)
     dvi = np.empty(3)
     dvj = np.empty(3)
+    cvi = np.zeros(3)
+    cvj = np.zeros(3)
+    shi = np.zeros(3)
+    shj = np.zeros(3)
     # marks of the pairs logged in this step (per event), partners whose course changed
     mark = np.full(n, -1, dtype=np.int64)
     markj = np.full(n, -1, dtype=np.int64)
@@ -622,9 +641,22 @@ def stream_step(
                 # the smooth rest's Ṡ t²/2 is brought up to date from the particle's last event
                 wi = 0.5 * (tc * tc - tshift[i] * tshift[i])
                 wj = 0.5 * (tc * tc - tshift[j] * tshift[j])
+                if curvature:
+                    # the rest's own curvature S̈ = −Φ·a, driven mostly by the pair force's
+                    # acceleration along n̂ (one sign: the collision reverses the error)
+                    w3c = (tc * tc * tc - tshift[i] ** 3) / 6.0
+                    w3p = 0.25 * h_prev * (tc * tc - tshift[i] * tshift[i])
+                    _curvature_shift(i, t, w3c, w3p, 0.25 / masses[i], dp, pos, vel, acc, tref,
+                                     masses, charges, box, f_start, f_idx, r_on, r_off,
+                                     hess_iso, mark, stamp, cvi)
+                    w3c = (tc * tc * tc - tshift[j] ** 3) / 6.0
+                    w3p = 0.25 * h_prev * (tc * tc - tshift[j] * tshift[j])
+                    _curvature_shift(j, t, w3c, w3p, -0.25 / masses[j], dp, pos, vel, acc, tref,
+                                     masses, charges, box, f_start, f_idx, r_on, r_off,
+                                     hess_iso, markj, stamp, cvj)
                 for k in range(3):
-                    xi = wi * (fdot[i, k] - pdot[k] - sdi[k]) / masses[i]
-                    xj = wj * (fdot[j, k] + pdot[k] - sdj[k]) / masses[j]
+                    xi = wi * (fdot[i, k] - pdot[k] - sdi[k]) / masses[i] + cvi[k]
+                    xj = wj * (fdot[j, k] + pdot[k] - sdj[k]) / masses[j] + cvj[k]
                     log_dv[m, k] += xi
                     log_dv[m, 3 + k] += xj
                     vel[i, k] += xi
@@ -648,18 +680,25 @@ def stream_step(
                 log_pc[m, 2] = pcz
                 log_n[0] = m + 1
         # MTS: the outer half-kick gave every velocity F_l H/2 at the outer step start, of
-        # which only F_l τ is due at the contact (τ from the outer step start): the collision
-        # acts on the velocity without the rest, which is given back right after it
-        wl = tau_offset + tc - 0.5 * big_h
+        # which only ∫F_l ≈ F_l τ + Ḟ_l τ²/2 is due at the contact (τ from the outer step
+        # start): the collision acts on the velocity without the rest, which is given back
+        # right after it
+        tau = tau_offset + tc
+        wl = tau - 0.5 * big_h
+        wq = 0.5 * tau * tau
         # (not if that would make an approaching pair look separating: it must collide)
         ul = 0.0
         for k in range(3):
-            ul += (vel[i, k] - vel[j, k] + wl * (acc_long[i, k] - acc_long[j, k])) * rij[k]
+            shi[k] = wl * acc_long[i, k] + wq * rate_long[i, k]
+            shj[k] = wl * acc_long[j, k] + wq * rate_long[j, k]
+            ul += (vel[i, k] - vel[j, k] + shi[k] - shj[k]) * rij[k]
         if ul >= 0.0:
-            wl = 0.0
+            for k in range(3):
+                shi[k] = 0.0
+                shj[k] = 0.0
         for k in range(3):
-            vel[i, k] += wl * acc_long[i, k]
-            vel[j, k] += wl * acc_long[j, k]
+            vel[i, k] += shi[k]
+            vel[j, k] += shj[k]
         e = effective_restitution(t_global + t, last_coll[i], last_coll[j], restitution,
                                   contact_duration)
         # μ u²/2 before the collision, for the per-collision loss statistics
@@ -674,14 +713,21 @@ def stream_step(
         for k in range(3):
             dvi[k] = vel[i, k] - dvi[k]
             dvj[k] = vel[j, k] - dvj[k]
-            vel[i, k] -= wl * acc_long[i, k]
-            vel[j, k] -= wl * acc_long[j, k]
+            vel[i, k] -= shi[k]
+            vel[j, k] -= shj[k]
         if third_body and qq != 0.0 and virial > 0.0:
             w = 0.5 * tc * (t_offset + h - tc)
             _third_body_kinks(i, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
                               f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp)
             _third_body_kinks(j, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
                               f_idx, r_on, r_off, dvj, kink_dv, hess_iso, markj, stamp)
+        if long_kinks and qq != 0.0 and virial > 0.0 and big_h > 0.0:
+            # MTS: the same for the long part F_l = F − F_s on the outer trapezoid
+            wl2 = 0.5 * tau * (big_h - tau)
+            _long_kinks(i, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
+                        r_on, r_off, dvi, kink_long, hess_iso_long)
+            _long_kinks(j, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
+                        r_on, r_off, dvj, kink_long, hess_iso_long)
         if virial > 0.0:
             mu = masses[i] * masses[j] / (masses[i] + masses[j])
             acc_out[ACC_COLLISIONS] += 1.0
@@ -775,6 +821,82 @@ def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_star
         kink_dv[k, 2] -= wk * hz
     for c in range(3):
         kink_dv[p, c] += w * hess_iso[p] * dvp[c]
+
+
+@njit(cache=True)
+def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, charges, box,
+                     f_start, f_idx, r_on, r_off, hess_iso, mark, stamp, out):
+    """Velocity the parabola lacks at a contact from the curvature of p's smooth rest S_p:
+    ``out`` = [S̈_c w3c + S̈_p w3p]/m_p, S̈ = −Σ_k Φ_pk·(a_p − a_k) − m_p hess_iso_p a_p.
+    w3c = t_c³/6 weights this step's S̈, with a_p^c = ``acc``_p + ``dp_sign``·dp (dp_sign =
+    ±1/(4 m_p): the pair force P(t) linear from P(0) to P(t_c), whose triple time integral
+    weights its change by 1/4); w3p = h_prev t_c²/4 is the bias of the backward-difference Ṡ
+    (the previous step's S̈, a_p = ``acc``_p).  The third-derivative terms ∇Φ:vv are left
+    out: integrating the listed pairs exactly along the flight, which includes them, gave a
+    one-sign loss of its own (docs/dynamics.md).  Pairs with mark[k] == stamp are skipped
+    (see :func:`stream_step`)."""
+    dtp = t - tref[p]
+    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
+    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
+    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    b = np.empty(3)
+    for c in range(3):
+        b[c] = w3c * (acc[p, c] + dp_sign * dp[c]) + w3p * acc[p, c]
+        out[c] = -hess_iso[p] * b[c]
+    wsum = w3c + w3p
+    rel = np.empty(3)
+    for kk in range(f_start[p], f_start[p + 1]):
+        k = f_idx[kk]
+        if mark[k] == stamp:
+            continue
+        dtk = t - tref[k]
+        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
+        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
+        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        for c in range(3):
+            rel[c] = b[c] - wsum * acc[k, c]
+        hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, rel)
+        out[0] -= hx / masses[p]
+        out[1] -= hy / masses[p]
+        out[2] -= hz / masses[p]
+
+
+@njit(cache=True)
+def _long_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx, r_on,
+                r_off, dvp, kink_long, hess_iso_long):
+    """MTS: add the outer trapezoid's missed impulse w·Φ_l·Δv_p (w = τ(H − τ)/2) of the long
+    part F_l = F − F_s to ``kink_long``: pair by pair over p's force list with Φ_l = Φ_bare −
+    Φ_switched (zero inside r_on; recoil on each k), plus the neutralising background's
+    isotropic 4π q_p Q/(3 V m_p) = ``hess_iso_long``_p (pairs beyond the list: bare, traceless,
+    left out)."""
+    dtp = t - tref[p]
+    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
+    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
+    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    wp = w / masses[p]
+    for kk in range(f_start[p], f_start[p + 1]):
+        k = f_idx[kk]
+        dtk = t - tref[k]
+        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
+        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
+        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        if x * x + y * y + z * z <= r_on * r_on:
+            continue
+        qq = charges[p] * charges[k]
+        bx, by, bz = pair_hessian_dot(x, y, z, qq, math.inf, math.inf, dvp)
+        sx, sy, sz = pair_hessian_dot(x, y, z, qq, r_on, r_off, dvp)
+        hx = bx - sx
+        hy = by - sy
+        hz = bz - sz
+        wk = w / masses[k]
+        kink_long[p, 0] += wp * hx
+        kink_long[p, 1] += wp * hy
+        kink_long[p, 2] += wp * hz
+        kink_long[k, 0] -= wk * hx
+        kink_long[k, 1] -= wk * hy
+        kink_long[k, 2] -= wk * hz
+    for c in range(3):
+        kink_long[p, c] += w * hess_iso_long[p] * dvp[c]
 
 
 @njit(cache=True)
