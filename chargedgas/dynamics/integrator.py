@@ -59,7 +59,8 @@ THIRD_BODY_KINKS = True
 OUTER_CONTACT_PHASE = True
 #: MTS: ... including the long part's change over the outer step, Ḟ_l τ²/2 (backward difference)
 OUTER_CONTACT_RATE = True
-#: MTS: correct the long part's kinks at collisions on the outer step (kernels._long_kinks)
+#: MTS: correct the long part's kinks at collisions on the outer step
+#: (kernels._third_body_kinks with long_part)
 LONG_KINKS = True
 #: velocity at contact includes the smooth rest's curvature S̈ = −Φ·a (kernels.stream_step);
 #: off only to measure

@@ -718,16 +718,18 @@ def stream_step(
         if third_body and qq != 0.0 and virial > 0.0:
             w = 0.5 * tc * (t_offset + h - tc)
             _third_body_kinks(i, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
-                              f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp)
+                              f_idx, r_on, r_off, dvi, kink_dv, hess_iso, mark, stamp, False)
             _third_body_kinks(j, t, w, pos, vel, acc, tref, masses, charges, box, f_start,
-                              f_idx, r_on, r_off, dvj, kink_dv, hess_iso, markj, stamp)
+                              f_idx, r_on, r_off, dvj, kink_dv, hess_iso, markj, stamp, False)
         if long_kinks and qq != 0.0 and virial > 0.0 and big_h > 0.0:
             # MTS: the same for the long part F_l = F − F_s on the outer trapezoid
             wl2 = 0.5 * tau * (big_h - tau)
-            _long_kinks(i, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
-                        r_on, r_off, dvi, kink_long, hess_iso_long)
-            _long_kinks(j, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
-                        r_on, r_off, dvj, kink_long, hess_iso_long)
+            _third_body_kinks(i, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start,
+                              f_idx, r_on, r_off, dvi, kink_long, hess_iso_long, mark, stamp,
+                              True)
+            _third_body_kinks(j, t, wl2, pos, vel, acc, tref, masses, charges, box, f_start,
+                              f_idx, r_on, r_off, dvj, kink_long, hess_iso_long, markj, stamp,
+                              True)
         if virial > 0.0:
             mu = masses[i] * masses[j] / (masses[i] + masses[j])
             acc_out[ACC_COLLISIONS] += 1.0
@@ -791,27 +793,47 @@ def pair_hessian_dot(x, y, z, qq, r_on, r_off, dv):
     return a * nd * nx + b * dv[0], a * nd * ny + b * dv[1], a * nd * nz + b * dv[2]
 
 
+@njit(cache=True, inline="always")
+def _position_at(p, t, pos, vel, acc, tref):
+    """Particle p on its parabola at local time t."""
+    dt = t - tref[p]
+    return (pos[p, 0] + vel[p, 0] * dt + 0.5 * acc[p, 0] * dt * dt,
+            pos[p, 1] + vel[p, 1] * dt + 0.5 * acc[p, 1] * dt * dt,
+            pos[p, 2] + vel[p, 2] * dt + 0.5 * acc[p, 2] * dt * dt)
+
+
 @njit(cache=True)
 def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
-                      r_on, r_off, dvp, kink_dv, hess_iso, mark, stamp):
+                      r_on, r_off, dvp, kink_dv, hess_iso, mark, stamp, long_part):
     """Add the missed impulse w·Φ·Δv_p (w = t_c(h − t_c)/2) of p's velocity jump Δv_p to
     ``kink_dv``: pair by pair over p's list (recoil on each k) plus the isotropic rest
     hess_iso_p·Δv_p (see :func:`stream_step`).  Pairs with mark[k] == stamp (logged pairs,
-    integrated piecewise linearly with a node here) are skipped."""
-    dtp = t - tref[p]
-    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
-    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
-    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    integrated piecewise linearly with a node here) are skipped.
+
+    ``long_part`` (MTS, outer step: w = τ(H − τ)/2): Φ is that of the long part F_l = F − F_s,
+    Φ_bare − Φ_switched pair by pair (zero inside r_on), and hess_iso the neutralising
+    background's 4π q_p Q/(3 V m_p) (pairs beyond the list are bare and traceless: left out)."""
+    rp0, rp1, rp2 = _position_at(p, t, pos, vel, acc, tref)
     wp = w / masses[p]
     for kk in range(f_start[p], f_start[p + 1]):
         k = f_idx[kk]
         if mark[k] == stamp:
             continue
-        dtk = t - tref[k]
-        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
-        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
-        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
-        hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, dvp)
+        rk0, rk1, rk2 = _position_at(k, t, pos, vel, acc, tref)
+        x = _min_image(rp0 - rk0, box)
+        y = _min_image(rp1 - rk1, box)
+        z = _min_image(rp2 - rk2, box)
+        qq = charges[p] * charges[k]
+        if long_part:
+            if x * x + y * y + z * z <= r_on * r_on:
+                continue
+            bx, by, bz = pair_hessian_dot(x, y, z, qq, math.inf, math.inf, dvp)
+            sx, sy, sz = pair_hessian_dot(x, y, z, qq, r_on, r_off, dvp)
+            hx = bx - sx
+            hy = by - sy
+            hz = bz - sz
+        else:
+            hx, hy, hz = pair_hessian_dot(x, y, z, qq, r_on, r_off, dvp)
         wk = w / masses[k]
         kink_dv[p, 0] += wp * hx
         kink_dv[p, 1] += wp * hy
@@ -835,10 +857,7 @@ def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, c
     out: integrating the listed pairs exactly along the flight, which includes them, gave a
     one-sign loss of its own (docs/dynamics.md).  Pairs with mark[k] == stamp are skipped
     (see :func:`stream_step`)."""
-    dtp = t - tref[p]
-    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
-    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
-    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
+    rp0, rp1, rp2 = _position_at(p, t, pos, vel, acc, tref)
     b = np.empty(3)
     for c in range(3):
         b[c] = w3c * (acc[p, c] + dp_sign * dp[c]) + w3p * acc[p, c]
@@ -849,54 +868,16 @@ def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, c
         k = f_idx[kk]
         if mark[k] == stamp:
             continue
-        dtk = t - tref[k]
-        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
-        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
-        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
+        rk0, rk1, rk2 = _position_at(k, t, pos, vel, acc, tref)
+        x = _min_image(rp0 - rk0, box)
+        y = _min_image(rp1 - rk1, box)
+        z = _min_image(rp2 - rk2, box)
         for c in range(3):
             rel[c] = b[c] - wsum * acc[k, c]
         hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, rel)
         out[0] -= hx / masses[p]
         out[1] -= hy / masses[p]
         out[2] -= hz / masses[p]
-
-
-@njit(cache=True)
-def _long_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx, r_on,
-                r_off, dvp, kink_long, hess_iso_long):
-    """MTS: add the outer trapezoid's missed impulse w·Φ_l·Δv_p (w = τ(H − τ)/2) of the long
-    part F_l = F − F_s to ``kink_long``: pair by pair over p's force list with Φ_l = Φ_bare −
-    Φ_switched (zero inside r_on; recoil on each k), plus the neutralising background's
-    isotropic 4π q_p Q/(3 V m_p) = ``hess_iso_long``_p (pairs beyond the list: bare, traceless,
-    left out)."""
-    dtp = t - tref[p]
-    rp0 = pos[p, 0] + vel[p, 0] * dtp + 0.5 * acc[p, 0] * dtp * dtp
-    rp1 = pos[p, 1] + vel[p, 1] * dtp + 0.5 * acc[p, 1] * dtp * dtp
-    rp2 = pos[p, 2] + vel[p, 2] * dtp + 0.5 * acc[p, 2] * dtp * dtp
-    wp = w / masses[p]
-    for kk in range(f_start[p], f_start[p + 1]):
-        k = f_idx[kk]
-        dtk = t - tref[k]
-        x = _min_image(rp0 - (pos[k, 0] + vel[k, 0] * dtk + 0.5 * acc[k, 0] * dtk * dtk), box)
-        y = _min_image(rp1 - (pos[k, 1] + vel[k, 1] * dtk + 0.5 * acc[k, 1] * dtk * dtk), box)
-        z = _min_image(rp2 - (pos[k, 2] + vel[k, 2] * dtk + 0.5 * acc[k, 2] * dtk * dtk), box)
-        if x * x + y * y + z * z <= r_on * r_on:
-            continue
-        qq = charges[p] * charges[k]
-        bx, by, bz = pair_hessian_dot(x, y, z, qq, math.inf, math.inf, dvp)
-        sx, sy, sz = pair_hessian_dot(x, y, z, qq, r_on, r_off, dvp)
-        hx = bx - sx
-        hy = by - sy
-        hz = bz - sz
-        wk = w / masses[k]
-        kink_long[p, 0] += wp * hx
-        kink_long[p, 1] += wp * hy
-        kink_long[p, 2] += wp * hz
-        kink_long[k, 0] -= wk * hx
-        kink_long[k, 1] -= wk * hy
-        kink_long[k, 2] -= wk * hz
-    for c in range(3):
-        kink_long[p, c] += w * hess_iso_long[p] * dvp[c]
 
 
 @njit(cache=True)
