@@ -306,6 +306,16 @@ def _predict_all(h, pos, vel, acc, diam, box, nbr_start, nbr_idx, ev_t, ev_j):
                 ev_j[j] = i
 
 
+@njit(cache=True, inline="always")
+def _distance2(pos, a, b, box):
+    """Squared minimum-image distance of particles a and b."""
+    d2 = 0.0
+    for k in range(3):
+        x = _min_image(pos[a, k] - pos[b, k], box)
+        d2 += x * x
+    return d2
+
+
 @njit(cache=True)
 def filter_neighbor_list(pos, box, nbr_start, nbr_idx, rlist):
     """The sub-list of pairs closer than ``rlist`` (CSR, same layout)."""
@@ -317,11 +327,7 @@ def filter_neighbor_list(pos, box, nbr_start, nbr_idx, rlist):
         c = 0
         for k in range(nbr_start[i], nbr_start[i + 1]):
             j = nbr_idx[k]
-            d2 = 0.0
-            for m in range(3):
-                x = _min_image(pos[i, m] - pos[j, m], box)
-                d2 += x * x
-            if d2 < r2max:
+            if _distance2(pos, i, j, box) < r2max:
                 keep[k] = True
                 c += 1
         start[i + 1] = start[i] + c
@@ -802,6 +808,13 @@ def _position_at(p, t, pos, vel, acc, tref):
             pos[p, 2] + vel[p, 2] * dt + 0.5 * acc[p, 2] * dt * dt)
 
 
+@njit(cache=True, inline="always")
+def _separation(rp0, rp1, rp2, k, t, pos, vel, acc, tref, box):
+    """Minimum-image r_p − r_k at local time t (r_p given, k on its parabola)."""
+    rk0, rk1, rk2 = _position_at(k, t, pos, vel, acc, tref)
+    return _min_image(rp0 - rk0, box), _min_image(rp1 - rk1, box), _min_image(rp2 - rk2, box)
+
+
 @njit(cache=True)
 def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_start, f_idx,
                       r_on, r_off, dvp, kink_dv, hess_iso, mark, stamp, long_part):
@@ -819,10 +832,7 @@ def _third_body_kinks(p, t, w, pos, vel, acc, tref, masses, charges, box, f_star
         k = f_idx[kk]
         if mark[k] == stamp:
             continue
-        rk0, rk1, rk2 = _position_at(k, t, pos, vel, acc, tref)
-        x = _min_image(rp0 - rk0, box)
-        y = _min_image(rp1 - rk1, box)
-        z = _min_image(rp2 - rk2, box)
+        x, y, z = _separation(rp0, rp1, rp2, k, t, pos, vel, acc, tref, box)
         qq = charges[p] * charges[k]
         if long_part:
             if x * x + y * y + z * z <= r_on * r_on:
@@ -868,10 +878,7 @@ def _curvature_shift(p, t, w3c, w3p, dp_sign, dp, pos, vel, acc, tref, masses, c
         k = f_idx[kk]
         if mark[k] == stamp:
             continue
-        rk0, rk1, rk2 = _position_at(k, t, pos, vel, acc, tref)
-        x = _min_image(rp0 - rk0, box)
-        y = _min_image(rp1 - rk1, box)
-        z = _min_image(rp2 - rk2, box)
+        x, y, z = _separation(rp0, rp1, rp2, k, t, pos, vel, acc, tref, box)
         for c in range(3):
             rel[c] = b[c] - wsum * acc[k, c]
         hx, hy, hz = pair_hessian_dot(x, y, z, charges[p] * charges[k], r_on, r_off, rel)
@@ -1114,11 +1121,7 @@ def build_mts_lists(pos, box, rlist, r_sub):
         b = pj[p]
         h_start[min(a, b) + 1] += 1
         # the filter's distance (row a's sign; the minimum image is odd, so row b's is equal)
-        d2 = 0.0
-        for k in range(3):
-            x = _min_image(pos[a, k] - pos[b, k], box)
-            d2 += x * x
-        if d2 < r2sub:
+        if _distance2(pos, a, b, box) < r2sub:
             keep[p] = True
             s_start[a + 1] += 1
             s_start[b + 1] += 1
