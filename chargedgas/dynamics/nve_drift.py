@@ -60,7 +60,8 @@ def drift_significance(chunk_totals) -> float:
 
 def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, coupling: float = 2.0,
                   seed: int = 41, factors=(1.0, 0.5), variants=("on",), starts: int = 6,
-                  collisions_per_particle: float = 50.0, mts: bool = False) -> list[dict]:
+                  collisions_per_particle: float = 50.0, mts: bool = False,
+                  ewald_accuracy: float = 1e-4) -> list[dict]:
     """Rows of drift statistics (module docstring); time in units of d√(m/T)."""
     from chargedgas.dynamics import set_charges
     from chargedgas.state import random_fluid
@@ -95,7 +96,8 @@ def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, couplin
                 per, ratio, fluct, tstat = [], [], [], []
                 for st in initial:
                     x = st.copy()
-                    dyn = ChargedDynamics(x, time_step=dt * fac, mts=mts)
+                    dyn = ChargedDynamics(x, time_step=dt * fac, mts=mts,
+                                          ewald_accuracy=ewald_accuracy)
                     tot = [dyn.total_energy]
                     ends = [tot[0]]
                     temp = []
@@ -115,6 +117,7 @@ def measure_drift(n_particles: int = 64, packing_fraction: float = 0.15, couplin
                     tstat.append(drift_significance(ends))
                 rows.append({
                     "time_step": dt * fac, "variant": variant, "mts": mts,
+                    "ewald_accuracy": ewald_accuracy,
                     "drift_per_collision": float(np.mean(per)),
                     "drift_per_collision_error": float(np.std(per, ddof=1) / np.sqrt(starts)),
                     "fluctuation": float(np.mean(fluct)),
@@ -144,9 +147,11 @@ def main(argv=None) -> None:
     ap.add_argument("--collisions", type=float, default=50.0,
                     help="collisions per particle per run")
     ap.add_argument("--mts", action="store_true")
+    ap.add_argument("--ewald-accuracy", type=float, default=1e-4,
+                    help="of the NVE runs (the equilibration uses the default)")
     a = ap.parse_args(argv)
     for row in measure_drift(a.particles, a.packing_fraction, a.coupling, a.seed, a.factors,
-                             a.variants, a.starts, a.collisions, a.mts):
+                             a.variants, a.starts, a.collisions, a.mts, a.ewald_accuracy):
         print(json.dumps(row), flush=True)
 
 
