@@ -11,6 +11,7 @@ from chargedgas.dynamics import ChargedDynamics, set_charges
 from chargedgas.dynamics.thermostat import BussiThermostat
 from chargedgas.state import random_fluid
 from chargedgas.statepoint import equilibrate
+
 s = random_fluid(200, 0.05, seed=7)
 set_charges(s, coupling=4)
 equilibrate(ChargedDynamics(s, mts=True), 1.0, 3600.0, seed=7)
