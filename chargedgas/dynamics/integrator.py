@@ -46,6 +46,9 @@ MTS_R_OFF = 4.0
 #: against list length; MTS at ν = 0.02, N = 10³: 20 → 1.75, 14 → 1.57, 10 → 1.52, 7 → 1.57
 #: µs per particle-step, medians of 3, once the list build had become 3× cheaper)
 SKIN_STEPS = 10.0
+#: single stepping: the kink and curvature corrections run pair by pair over r < KINK_RANGE·σ
+#: (+ skin), the rest isotropically (0: over the collision list only, as before 0.3.0)
+KINK_RANGE = 2.5
 SKIN_STEPS_MTS = 12.0
 #: pairs per block of the batched MTS short force (kernels.short_range_forces_batched; 256 to
 #: 16384 all within 5 %, 2048 best by a little at N = 10⁴)
@@ -318,6 +321,11 @@ class ChargedDynamics:
                                        self.state.positions, self.box)
         # a skin of ~10 steps of the fastest particle: rebuilds every few steps, short lists
         skin = max(0.1 * self.sigma, (SKIN_STEPS_MTS if self.mts else SKIN_STEPS) * flight)
+        if self.charged and not self.mts:
+            # the pair-by-pair Hessians of the kink and curvature corrections reach to
+            # KINK_RANGE (as far as the box allows), whatever the skin
+            self.r_need = max(self.r_contact,
+                              min(KINK_RANGE * self.sigma, 0.5 * self.box - 2.5 * flight - 1e-9))
         skin = min(skin, 0.5 * self.box - self.r_need - 1e-9)
         if skin <= 2.0 * flight:
             raise ValueError(
@@ -339,9 +347,15 @@ class ChargedDynamics:
                 self._short_work = np.empty((5, max(SHORT_BLOCK, 2 * longest)))
                 self._short_work_j = np.empty(self._short_work.shape[1], dtype=np.int64)
         else:
-            start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
-            self._nbr_start, self._nbr_idx = start, idx
-            self._f_start, self._f_idx = start, idx
+            if self.r_need > self.r_contact:
+                # the kink list and the collision list within it, from one pair search
+                (self._f_start, self._f_idx, _, _, self._nbr_start,
+                 self._nbr_idx) = K.build_mts_lists(pos, self.box, self.r_need + self.skin,
+                                                    self.r_contact + self.skin)
+            else:
+                start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
+                self._nbr_start, self._nbr_idx = start, idx
+                self._f_start, self._f_idx = start, idx
         self.list_rebuilds += 1
 
     def _ewald(self):
