@@ -241,8 +241,10 @@ class ChargedDynamics:
         self.mts_ratio = (self.outer_ratio or ratio) if self.mts else 1
         # neighbour list: pairs within r_list = r_need + skin; valid while every particle stays
         # within skin/2 of its position at the last build
-        # collision (and contact-histogram) list: r < σ(1 + N_HIST·HIST_DR) + skin; with MTS a
-        # second list r < r_off + skin for the short-range force, of which the first is a subset
+        # collision (and contact-histogram) list: r < σ(1 + N_HIST·HIST_DR) + skin; a second
+        # list, of which the first is a subset, carries the short-range force with MTS
+        # (r < r_off + skin) and the pair-by-pair kink corrections of single stepping
+        # (r < KINK_RANGE·σ + skin, set in _set_skin)
         self.r_contact = self.sigma * (1.0 + N_HIST * HIST_DR)
         self.r_need = self.r_contact
         if self.mts:
