@@ -579,3 +579,18 @@ def test_nve_no_drift_beyond_noise(nve_runs):
     # the criterion has power: the one-sign loss of the uncorrected third-body kinks
     # (−3.4e-4 T per collision per particle) gives t ≈ −11
     assert nve_runs["no third-body kinks"]["t"] < -5.0, nve_runs["no third-body kinks"]
+
+
+@pytest.mark.slow
+def test_mts_nve_drift_stays_small():
+    """MTS at ν = 0.05, Γ = 4 (k = 3), 4 starts × 20 collisions per particle: the drift per
+    collision per particle is +2.3e-4 ± 0.7e-4 here (+1.2e-4 ± 0.6e-4 over 8 starts,
+    docs/dynamics.md).  The bound 5e-4 is 3.8 standard errors above it; it guards against a
+    regression to the outer kick without its contact phase (+2.1e-3 in session 2).  (No
+    negative control in the same test: with the other corrections in, switching one piece off
+    moves the drift by less than the 4-start noise.)"""
+    from chargedgas.dynamics.nve_drift import measure_drift
+
+    (on,) = measure_drift(200, 0.05, 4.0, 7, factors=(1.0,), variants=("on",), starts=4,
+                          collisions_per_particle=20, mts=True)
+    assert abs(on["drift_per_collision"]) < 5e-4, on
