@@ -269,7 +269,6 @@ class ChargedDynamics:
         self._zero_acc = np.zeros_like(state.positions)
         self._acc_long = self._zero_acc
         self._rate_long = self._zero_acc
-        self._outer_steps = 0
         self._kink_dv = np.zeros_like(state.positions)
         self._tshift = np.zeros(state.n_particles)
         self._pos_bufs = (np.empty_like(state.positions), np.empty_like(state.positions))
@@ -529,11 +528,11 @@ class ChargedDynamics:
             t1 = _walltime.perf_counter()
             self._coulomb_energy, f = self._ewald()
             f_outer = f - self._f_inner
-            if OUTER_CONTACT_RATE and self._outer_steps > 0:
-                # backward-difference rate of the long part, for the next contacts
+            if OUTER_CONTACT_RATE:
+                # backward-difference rate of the long part, for the next contacts (the
+                # previous F_l is valid from the first step on: _compute_forces_initial)
                 self._rate_long = (f_outer - self._f_outer) / (big_h * st.masses[:, None])
             self._f_outer = f_outer
-            self._outer_steps += 1
             K.kick(st.velocities, self._f_outer, st.masses, 0.5 * big_h)
             K.add_in_place(st.velocities, self._kink_long)
             self._kink_long[:] = 0.0
