@@ -92,19 +92,27 @@ def keyed_tree_build(times):
 def keyed_tree_update(tree, keys, i, t):
     """Set the event time of particle ``i`` to ``t`` and restore the tree (log2 n steps).
 
-    Each level compares the climbing node with its sibling (k ^ 1); on equal times the left
-    child (even index) wins, as in :func:`tree_build`.  Written without an early exit so
-    that the selection compiles to conditional moves (measured 2× faster than a branchy
-    climb: the comparison outcome is random, so branches mispredict half the time).
+    Each level compares the climbing winner with its sibling (k ^ 1); on equal times the
+    left child (even index) wins, as in :func:`tree_build`.  The winner's time and index are
+    carried in registers: the time by a plain minimum, the index by an integer blend, so no
+    load waits on a comparison and there is no branch (whether the sibling wins is a coin
+    flip that a branch predictor cannot learn).
     """
     size = tree.shape[0] // 2
     k = size + i
     keys[k] = t
+    wi = np.int32(i)
+    wt = t
     while k > 1:
         sib = k ^ 1
         ks = keys[sib]
-        kk = keys[k]
-        w = sib if (ks < kk or (ks == kk and sib < k)) else k
+        ts = tree[sib]
+        # the sibling wins if earlier, or equal and the left child (k odd), as integer
+        # arithmetic: written with `or`/`if`, LLVM emits branches (measured 2× slower)
+        take = np.int32(ks < wt) | (np.int32(ks == wt) & np.int32(k & 1))
+        m = -take
+        wi = (ts & m) | (wi & ~m)
+        wt = ks if ks < wt else wt
         k >>= 1
-        tree[k] = tree[w]
-        keys[k] = keys[w]
+        tree[k] = wi
+        keys[k] = wt
