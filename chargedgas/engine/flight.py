@@ -55,16 +55,18 @@ def pair_time(rx, ry, rz, vx, vy, vz, sigma):
     c = rx * rx + ry * ry + rz * rz - sigma * sigma
     v2 = vx * vx + vy * vy + vz * vz
     disc = b * b - v2 * c
-    # every quantity is computed before any test and the cases are selected at the end, so
-    # the compiler emits selects, not branches: whether a neighbour approaches (b < 0) or
-    # hits (disc ≥ 0) is a coin flip that a branch predictor cannot learn
+    # every quantity is computed before any test and the cases are combined by max/select
+    # at the end, so the compiler emits no branch: whether a neighbour approaches (b < 0)
+    # or hits (disc ≥ 0) is a coin flip that a branch predictor cannot learn.  (A plain
+    # ``root if disc >= 0 else inf`` is turned back into a branch around the sqrt/div.)
     den = np.sqrt(max(disc, 0.0)) - b
     # den > 0 whenever the root is used (b < 0); the guard only keeps the discarded
     # lanes from dividing by zero (numba raises on that)
     root = c / (den if den > 0.0 else 1.0)
+    hit = max(root, np.inf if disc < 0.0 else -np.inf)
     # in contact or overlapping by round-off (c ≤ 0): collide at once if really approaching.
     # |b| ≤ 1e-10 σ |v| is round-off of an e ≈ 0 collision that just happened (u' ≈ 0):
     # treating it as approaching would repeat that collision forever at the same time.
     touch = 0.0 if b * b > 1e-20 * v2 * sigma * sigma else np.inf
-    dt = touch if c <= 0.0 else (root if disc >= 0.0 else np.inf)
-    return np.inf if b >= 0.0 else dt
+    dt = touch if c <= 0.0 else hit
+    return max(dt, np.inf if b >= 0.0 else -np.inf)
