@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import mmap
 
 import numpy as np
 import pytest
@@ -232,6 +233,28 @@ def test_same_seed_same_trajectory():
     c = HardSphereEngine(random_fluid(400, 0.2, seed=10), restitution=0.9)
     c.advance(max_collisions=30_000)
     assert not np.array_equal(a.vel, c.vel)
+
+
+def test_huge_page_arena_is_invisible(monkeypatch):
+    # the hot arrays in one memory map (normally only for ≥ 2 MB of them) give the same
+    # trajectory, and a checkpoint of such an engine resumes exactly
+    import chargedgas.engine.core as core
+
+    plain = HardSphereEngine(random_fluid(300, 0.2, seed=5), restitution=0.9)
+    monkeypatch.setattr(core, "_ARENA_MIN_BYTES", 0)
+    mapped = HardSphereEngine(random_fluid(300, 0.2, seed=5), restitution=0.9)
+    base = mapped.p
+    while isinstance(base.base, np.ndarray):
+        base = base.base
+    assert isinstance(base.base, mmap.mmap) and mapped.p.ctypes.data % 64 == 0
+    for eng in (plain, mapped):
+        eng.advance(max_collisions=5_000)
+    resumed = HardSphereEngine.from_checkpoint(mapped.get_checkpoint())
+    for eng in (plain, mapped, resumed):
+        eng.advance(max_collisions=5_000)
+    for eng in (mapped, resumed):
+        for x, y in zip(_arrays(plain), _arrays(eng), strict=True):
+            assert np.array_equal(x, y)
 
 
 def test_chunks_synchronize_and_checkpoint_resume_are_invisible():

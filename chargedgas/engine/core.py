@@ -8,6 +8,7 @@ thermostat or kick.  Units: d = 1, m = 1, T = per-component velocity variance (k
 from __future__ import annotations
 
 import math
+import mmap
 import time as _walltime
 
 import numpy as np
@@ -45,6 +46,46 @@ def _aligned(a: np.ndarray) -> np.ndarray:
     off = (-buf.ctypes.data) % 64
     out = buf[off:off + a.nbytes].view(a.dtype).reshape(a.shape)
     out[...] = a
+    return out
+
+
+#: arrays the event loop reads at random (one or more per event), placed in one memory map
+_HOT_ARRAYS = ("p", "ev", "tree", "keys", "head", "nxt", "prv")
+_HUGE_PAGE = 2 << 20
+#: below this total size the hot arrays stay ordinary (64-byte aligned) numpy arrays
+_ARENA_MIN_BYTES = 2 << 20
+
+
+def _arena(arrays: list) -> list:
+    """Copies of ``arrays`` (each C-contiguous, 64-byte aligned) in one anonymous memory map
+    that the kernel is asked to back with 2 MB pages (``madvise(MADV_HUGEPAGE)``; without
+    that support the pages stay 4 kB and nothing else changes).
+
+    Why: the event loop touches a few random records of these arrays per event, and with
+    4 kB pages nearly every such touch also misses the TLB.  The arrays keep the map alive
+    (numpy holds a reference to the buffer).  Returns the arrays unchanged (aligned copies)
+    if their total is below ``_ARENA_MIN_BYTES``.
+    """
+    total = sum(a.nbytes + 64 for a in arrays)
+    if total < _ARENA_MIN_BYTES or not hasattr(mmap, "MAP_ANONYMOUS"):  # (or not POSIX)
+        return [_aligned(a) for a in arrays]
+    size = -(-total // _HUGE_PAGE) * _HUGE_PAGE + _HUGE_PAGE  # whole pages + alignment slack
+    m = mmap.mmap(-1, size, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    if hasattr(m, "madvise") and hasattr(mmap, "MADV_HUGEPAGE"):
+        try:
+            m.madvise(mmap.MADV_HUGEPAGE)
+        except OSError:  # kernel without transparent huge pages
+            pass
+    buf = np.frombuffer(m, dtype=np.uint8)
+    off = (-buf.ctypes.data) % _HUGE_PAGE
+    out = []
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        off += (-(buf.ctypes.data + off)) % 64
+        view = buf[off:off + a.nbytes].view(a.dtype).reshape(a.shape)
+        view[...] = a
+        out.append(view)
+        off += a.nbytes
     return out
 
 
@@ -137,7 +178,15 @@ class HardSphereEngine:
             self.p, self.ev, self.evi, cellc, self.head, self.nxt, self.nc, self.box,
             self._clock[0],
         )
-        self.tree, self.keys = _aligned(tree), _aligned(keys)
+        self.tree, self.keys = tree, keys
+        self._place_hot_arrays()
+
+    def _place_hot_arrays(self) -> None:
+        """Move the arrays the event loop reads at random into one huge-page memory map
+        (:func:`_arena`; same values, only the memory changes)."""
+        for name, a in zip(_HOT_ARRAYS, _arena([getattr(self, n) for n in _HOT_ARRAYS]),
+                           strict=True):
+            setattr(self, name, a)
 
     def _drift_all(self) -> None:
         """Bring every particle to the clock (r_i += v_i (t − t_i), t_i = t)."""
@@ -417,6 +466,7 @@ class HardSphereEngine:
         self.nc = int(checkpoint["nc"])
         for name in _PARTICLE_ARRAYS + _EVENT_ARRAYS:
             setattr(self, name, _aligned(np.asarray(checkpoint[name])))
+        self._place_hot_arrays()
         self._clock = np.array([float(checkpoint["clock"])])
         self.total_collisions = int(checkpoint["total_collisions"])
         inv = np.argsort(self.perm)
