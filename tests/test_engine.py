@@ -246,7 +246,8 @@ def test_huge_page_arena_is_invisible(monkeypatch):
     base = mapped.p
     while isinstance(base.base, np.ndarray):
         base = base.base
-    assert isinstance(base.base, mmap.mmap) and mapped.p.ctypes.data % 64 == 0
+    buffer = getattr(base.base, "obj", base.base)  # (a memoryview of the map)
+    assert isinstance(buffer, mmap.mmap) and mapped.p.ctypes.data % 64 == 0
     for eng in (plain, mapped):
         eng.advance(max_collisions=5_000)
     resumed = HardSphereEngine.from_checkpoint(mapped.get_checkpoint())
