@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import importlib
 
+from chargedgas._jit_cache import drop_stale_caches as _drop_stale_caches
 from chargedgas._version import __version__
+
+# numba caches only see their own file's edits; see chargedgas/_jit_cache.py
+_drop_stale_caches()
 
 _LAZY = {
     "State": "chargedgas.state",

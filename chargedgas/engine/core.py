@@ -25,7 +25,6 @@ from chargedgas.engine.loop import (
     NO_EVENTS,
     REACHED_COLLISIONS,
     REACHED_TIME,
-    drop_stale_cache,
     init_events,
     positions_at,
     run_events,
@@ -127,7 +126,6 @@ class HardSphereEngine:
         contact_duration: float = 0.0,
         cell_factor: float = DEFAULT_CELL_FACTOR,
     ) -> None:
-        drop_stale_cache()
         self.restitution = _check_restitution(restitution)
         self.contact_duration = _check_contact_duration(contact_duration)
         cell_factor = float(cell_factor)
@@ -457,7 +455,6 @@ class HardSphereEngine:
         missing = [k for k in _PARTICLE_ARRAYS + _EVENT_ARRAYS + scalars if k not in checkpoint]
         if missing:
             raise ValueError(f"checkpoint lacks {missing}")
-        drop_stale_cache()
         self = cls.__new__(cls)
         self.restitution = _check_restitution(checkpoint["restitution"])
         self.contact_duration = _check_contact_duration(checkpoint["contact_duration"])

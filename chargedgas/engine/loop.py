@@ -39,9 +39,6 @@ TC-window collisions, crossings, stale events, events].
 
 from __future__ import annotations
 
-import glob
-import os
-
 import numpy as np
 from numba import njit
 
@@ -56,33 +53,6 @@ from chargedgas.engine.cells import (
 )
 from chargedgas.engine.collide import effective_restitution, resolve_collision
 from chargedgas.engine.flight import drift, pair_time
-
-_cache_checked = False
-
-
-def drop_stale_cache() -> None:
-    """Delete this module's numba cache files if a file whose functions it inlines is newer.
-
-    numba keys the cache of a function on its own source file only, so an edit of an inlined
-    helper (flight, cells, calendar, collide) would otherwise leave a stale compiled loop.
-    Only the default cache location (``__pycache__`` next to the source) is checked.  Called
-    by :class:`~chargedgas.engine.HardSphereEngine` before its first kernel call (numba reads
-    the cache at a function's first call), once per process; importing has no side effect.
-    """
-    global _cache_checked
-    if _cache_checked:
-        return
-    _cache_checked = True
-    here = os.path.dirname(os.path.abspath(__file__))
-    deps = [os.path.join(here, f) for f in ("flight.py", "cells.py", "calendar.py", "collide.py")]
-    newest = max(os.path.getmtime(f) for f in deps if os.path.exists(f))
-    for f in glob.glob(os.path.join(here, "__pycache__", "loop.*.nb[ic]")):
-        try:
-            if os.path.getmtime(f) < newest:
-                os.remove(f)
-        except OSError:  # another process removed it first
-            pass
-
 
 #: status codes returned by :func:`run_events`
 REACHED_TIME = 0
