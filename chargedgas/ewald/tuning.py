@@ -229,7 +229,8 @@ def _solve_r_cut(alpha, target, d):
 
 
 def _solve_k_max(alpha, target, box_length, d):
-    """Smallest integer k_max ≥ 1 with ε_k ≤ target (scan, vectorised over α)."""
+    """Smallest integer k_max ≥ 1 with ε_k ≤ target (a number or one per α; scan,
+    vectorised over α)."""
     alpha = np.atleast_1d(alpha)
     out = np.full(alpha.shape, MAX_KMAX + 1, dtype=np.int64)
     for k in range(MAX_KMAX, 0, -1):
@@ -249,7 +250,12 @@ def _real_cost(n, box_length, r_cut):
 
 
 def _fast_mesh(k_needed: float, order: int) -> int:
-    k = max(int(math.ceil(k_needed)), order, 4)
+    return _next_fast_len(max(int(math.ceil(k_needed)), order, 4))
+
+
+@functools.lru_cache(maxsize=1024)
+def _next_fast_len(k: int) -> int:
+    """scipy's next FFT-friendly length ≥ k (cached: the tuner asks for ~10⁴ per call)."""
     return int(scipy.fft.next_fast_len(k, real=True))
 
 
@@ -271,8 +277,21 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
     total = SAFETY * accuracy / force_scale_ratio
     # the real/reciprocal split of the error budget ε_real² + ε_k² = total² is tuned too
     free = alpha is None and r_cut is None and k_max is None and mesh is None
-    best = None
-    for share in (SPLITS if free else (0.5,)):
+    shares = SPLITS if free else (0.5,)
+    if method != "auto":
+        methods = [method]
+    elif mesh is not None or order is not None:
+        methods = ["spme"]
+    elif k_max is not None:
+        methods = ["classic"]
+    else:
+        methods = ["classic", "spme"]
+    orders = [int(order)] if order is not None else list(AUTO_ORDERS)
+    # the (α, r_c) grid of every share first, so that the k_max / mesh searches run once over
+    # all shares (elementwise the same arithmetic as one share at a time) and each r_c's
+    # real-space cost is modelled once, not once per method and order
+    grid = []
+    for share in shares:
         t_real = total * math.sqrt(share)
         t_k = total * math.sqrt(1.0 - share)
         if alpha is not None:
@@ -287,40 +306,53 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
             rcs = np.full(alphas.shape, float(r_cut))
         else:
             rcs = _solve_r_cut(alphas, t_real, d)
-        if method != "auto":
-            methods = [method]
-        elif mesh is not None or order is not None:
-            methods = ["spme"]
-        elif k_max is not None:
-            methods = ["classic"]
+        grid.append((alphas, rcs, t_k))
+    all_alphas = np.concatenate([g[0] for g in grid])
+    all_targets = np.concatenate([np.full(g[0].shape, g[2]) for g in grid])
+    bounds = np.cumsum([0] + [g[0].shape[0] for g in grid])
+    real_costs: dict = {}
+
+    def real_cost(rc):
+        c = real_costs.get(rc)
+        if c is None:
+            c = real_costs[rc] = _real_cost(n_particles, L, rc)
+        return c
+
+    k_all = {}
+    for meth in methods:
+        if meth == "classic":
+            if k_max is not None:
+                k_all["classic"] = np.full(all_alphas.shape, int(k_max), dtype=np.int64)
+            else:
+                k_all["classic"] = _solve_k_max(all_alphas, all_targets, L, d)
         else:
-            methods = ["classic", "spme"]
+            for p in orders:
+                if mesh is not None:
+                    k_all[p] = np.full(all_alphas.shape, int(mesh), dtype=np.int64)
+                else:
+                    k_all[p] = _mesh_for(all_alphas, all_targets, p, L, d, self_weight)
+    best = None
+    for s, (alphas, rcs, _) in enumerate(grid):
+        sl = slice(bounds[s], bounds[s + 1])
         for meth in methods:
             if meth == "classic":
-                if k_max is not None:
-                    kms = np.full(alphas.shape, int(k_max), dtype=np.int64)
-                else:
-                    kms = _solve_k_max(alphas, t_k, L, d)
+                kms = k_all["classic"][sl]
                 for a, rc, km in zip(alphas, rcs, kms, strict=True):
                     if km > MAX_KMAX:
                         continue
                     mk = (2.0 * math.pi / 3.0) * km**3
-                    cost = _real_cost(n_particles, L, rc) + C_KVEC * n_particles * mk + T_OVERHEAD
+                    cost = real_cost(rc) + C_KVEC * n_particles * mk + T_OVERHEAD
                     cand = (cost, meth, a, rc, int(km), None, None)
                     if best is None or cand[0] < best[0]:
                         best = cand
             else:
-                orders = [int(order)] if order is not None else list(AUTO_ORDERS)
                 for p in orders:
-                    if mesh is not None:
-                        kks = np.full(alphas.shape, int(mesh), dtype=np.int64)
-                    else:
-                        kks = _mesh_for(alphas, t_k, p, L, d, self_weight)
+                    kks = k_all[p][sl]
                     for a, rc, kk in zip(alphas, rcs, kks, strict=True):
                         if kk == 0:
                             continue
                         kk = int(kk)
-                        cost = (_real_cost(n_particles, L, rc)
+                        cost = (real_cost(rc)
                                 + (C_SPLINE * p**3 + C_SPLINE0) * n_particles
                                 + C_FFT * kk**3 * math.log2(kk**3) + T_OVERHEAD)
                         cand = (cost, meth, a, rc, None, kk, p)
@@ -344,9 +376,10 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
         closest_approach=d)
 
 
-def _mesh_for(alphas, target: float, order: int, box_length: float, d: float,
+def _mesh_for(alphas, target, order: int, box_length: float, d: float,
               self_weight: float):
-    """Smallest FFT-friendly K per α with ε_mesh ≤ target; 0 where beyond MAX_MESH."""
+    """Smallest FFT-friendly K per α with ε_mesh ≤ target (a number or one per α); 0 where
+    beyond MAX_MESH."""
     alphas = np.atleast_1d(np.asarray(alphas, float))
     # ε_mesh grows monotonically with x = hα: bisect on log x, vectorised over α
     lo = np.full(alphas.shape, 1e-6)
