@@ -297,9 +297,10 @@ class ChargedDynamics:
         else:
             if self.r_need > self.r_contact:
                 # the kink list and the collision list within it, from one pair search
-                (self._f_start, self._f_idx, _, _, self._nbr_start,
-                 self._nbr_idx) = K.build_mts_lists(pos, self.box, self.r_need + self.skin,
-                                                    self.r_contact + self.skin)
+                (self._f_start, self._f_idx, self._nbr_start,
+                 self._nbr_idx) = K.build_full_and_sub_lists(pos, self.box,
+                                                             self.r_need + self.skin,
+                                                             self.r_contact + self.skin)
             else:
                 start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
                 self._nbr_start, self._nbr_idx = start, idx

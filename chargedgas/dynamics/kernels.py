@@ -1251,6 +1251,21 @@ def build_mts_lists(pos, box, rlist, r_sub):
     closer than ``r_sub`` (:func:`filter_neighbor_list`), each exactly (entries and order) as
     those functions give them, as (start, idx, h_start, h_idx, s_start, s_idx).  Why: the
     two extra passes over the full list cost half as much as the search itself."""
+    return _build_lists(pos, box, rlist, r_sub, True)
+
+
+@njit(cache=True)
+def build_full_and_sub_lists(pos, box, rlist, r_sub):
+    """:func:`build_mts_lists` without the half list (single stepping has no use for it):
+    (start, idx, s_start, s_idx), entries and order exactly those of the full and sub-lists
+    there."""
+    start, idx, _, _, s_start, s_idx = _build_lists(pos, box, rlist, r_sub, False)
+    return start, idx, s_start, s_idx
+
+
+@njit(cache=True)
+def _build_lists(pos, box, rlist, r_sub, with_half):
+    """:func:`build_mts_lists`; the half list only if ``with_half`` (else empty arrays)."""
     n = pos.shape[0]
     pi, pj, m = _neighbor_pairs(pos, box, rlist)
     start, idx = _pairs_to_csr(n, pi, pj, m)
@@ -1261,7 +1276,8 @@ def build_mts_lists(pos, box, rlist, r_sub):
     for p in range(m):
         a = pi[p]
         b = pj[p]
-        h_start[min(a, b) + 1] += 1
+        if with_half:
+            h_start[min(a, b) + 1] += 1
         # the filter's distance (row a's sign; the minimum image is odd, so row b's is equal)
         if _distance2(pos, a, b, box) < r2sub:
             keep[p] = True
@@ -1277,12 +1293,13 @@ def build_mts_lists(pos, box, rlist, r_sub):
     for p in range(m):
         a = pi[p]
         b = pj[p]
-        if a < b:
-            h_idx[h_fill[a]] = b
-            h_fill[a] += 1
-        else:
-            h_idx[h_fill[b]] = a
-            h_fill[b] += 1
+        if with_half:
+            if a < b:
+                h_idx[h_fill[a]] = b
+                h_fill[a] += 1
+            else:
+                h_idx[h_fill[b]] = a
+                h_fill[b] += 1
         if keep[p]:
             s_idx[s_fill[a]] = b
             s_fill[a] += 1
