@@ -1080,7 +1080,20 @@ def _neighbor_pairs(pos, box, rlist):
     """All pairs closer than ``rlist`` (minimum image) as (pi, pj, m): pair p < m is
     (pi[p], pj[p]), each pair once, in the order :func:`build_neighbor_list` lists them
     (the method is described there)."""
+    pi, pj, _, m = _neighbor_pairs_sub(pos, box, rlist, 0.0)
+    return pi, pj, m
+
+
+@njit(cache=True)
+def _neighbor_pairs_sub(pos, box, rlist, r_sub):
+    """:func:`_neighbor_pairs` and, per pair, where the search's distance puts it against
+    ``r_sub``: 2 below r_sub²(1 − 1e-9), 0 above r_sub²(1 + 1e-9), 1 in between, as (pi, pj,
+    code, m).  The search's r² (wrapped, shifted coordinates) is within ~1e-13 of the
+    minimum-image ``_distance2`` but not bitwise equal to it: code 1 means "ask
+    ``_distance2``".  One byte per candidate, so the search slows little."""
     n = pos.shape[0]
+    sure_in = r_sub * r_sub * (1.0 - 1e-9)
+    sure_out = r_sub * r_sub * (1.0 + 1e-9)
     r2max = rlist * rlist
     # half-size cells only pay when they are populated (mean occupancy ≥ 1)
     reach = 2
@@ -1100,6 +1113,7 @@ def _neighbor_pairs(pos, box, rlist):
                     m += 1
         pi = np.empty(m, dtype=np.int64)
         pj = np.empty(m, dtype=np.int64)
+        pd = np.empty(m, dtype=np.uint8)
         m = 0
         for i in range(n):
             for j in range(i + 1, n):
@@ -1110,8 +1124,9 @@ def _neighbor_pairs(pos, box, rlist):
                 if d2 < r2max:
                     pi[m] = i
                     pj[m] = j
+                    pd[m] = (d2 < sure_out) + (d2 < sure_in)
                     m += 1
-        return pi, pj, m
+        return pi, pj, pd, m
     w = box / nc
     ncell = nc * nc * nc
     # counting sort of the particles by cell, with wrapped coordinates (mid-step rebuilds see
@@ -1167,6 +1182,7 @@ def _neighbor_pairs(pos, box, rlist):
         # random
         pi = np.empty(cap + 1, dtype=np.int64)
         pj = np.empty(cap + 1, dtype=np.int64)
+        pd = np.empty(cap + 1, dtype=np.uint8)
         m = 0
         slot = 0
         for cx in range(nc):
@@ -1180,9 +1196,11 @@ def _neighbor_pairs(pos, box, rlist):
                             x = xs[p] - xs[q]
                             y = ys[p] - ys[q]
                             z = zs[p] - zs[q]
+                            d2 = x * x + y * y + z * z
                             pi[slot] = order[p]
                             pj[slot] = order[q]
-                            m += x * x + y * y + z * z < r2max
+                            pd[slot] = (d2 < sure_out) + (d2 < sure_in)
+                            m += d2 < r2max
                             slot = min(m, cap)
                     for o in range(no):
                         ex, sx = _periodic_cell(cx + offs[o, 0], nc, box)
@@ -1199,14 +1217,16 @@ def _neighbor_pairs(pos, box, rlist):
                                 x = px - xs[q]
                                 y = py - ys[q]
                                 z = pz - zs[q]
+                                d2 = x * x + y * y + z * z
                                 pi[slot] = order[p]
                                 pj[slot] = order[q]
-                                m += x * x + y * y + z * z < r2max
+                                pd[slot] = (d2 < sure_out) + (d2 < sure_in)
+                                m += d2 < r2max
                                 slot = min(m, cap)
         if m <= cap:
             break
         cap = m
-    return pi, pj, m
+    return pi, pj, pd, m
 
 
 @njit(cache=True)
@@ -1267,7 +1287,7 @@ def build_full_and_sub_lists(pos, box, rlist, r_sub):
 def _build_lists(pos, box, rlist, r_sub, with_half):
     """:func:`build_mts_lists`; the half list only if ``with_half`` (else empty arrays)."""
     n = pos.shape[0]
-    pi, pj, m = _neighbor_pairs(pos, box, rlist)
+    pi, pj, code, m = _neighbor_pairs_sub(pos, box, rlist, r_sub)
     start, idx = _pairs_to_csr(n, pi, pj, m)
     r2sub = r_sub * r_sub
     keep = np.zeros(m, dtype=np.bool_)
@@ -1278,8 +1298,17 @@ def _build_lists(pos, box, rlist, r_sub, with_half):
         b = pj[p]
         if with_half:
             h_start[min(a, b) + 1] += 1
-        # the filter's distance (row a's sign; the minimum image is odd, so row b's is equal)
-        if _distance2(pos, a, b, box) < r2sub:
+        # the search's r² (read in order) decides every pair clear of r_sub: its round-off
+        # against the filter's minimum image is ~1e-13 relative, so only pairs within 1e-9
+        # of r_sub² need the filter's own distance (random reads of pos): the same sub-list
+        c = code[p]
+        if c == 1:
+            # the filter's distance (row a's sign; the minimum image is odd, so row b's is
+            # equal)
+            inside = _distance2(pos, a, b, box) < r2sub
+        else:
+            inside = c == 2
+        if inside:
             keep[p] = True
             s_start[a + 1] += 1
             s_start[b + 1] += 1
