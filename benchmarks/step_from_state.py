@@ -7,9 +7,9 @@ trees of the code in alternation on exactly the same configuration.
 The state (N = 1e4, ν = 0.1, Γ = 4 unless given: ``random_fluid`` seed 1, then ``--relax``
 time units with a Bussi thermostat at T = 1, as in ``against_anchors.py --only step``) is
 made on the first call and saved to ``--state``; later calls load it, so every tree starts
-from the same bits.  Default options; 5 warm-up steps, then ``--steps`` timed steps.  The
-collision count and the total energy are printed so that bitwise-equal trees can be seen to
-be equal.
+from the same bits.  Default options (``--ewald-threads`` overrides that one); 5 warm-up
+steps, then ``--steps`` timed steps.  The collision count and the total energy are printed so
+that bitwise-equal trees can be seen to be equal.
 """
 
 from __future__ import annotations
@@ -47,10 +47,13 @@ def main() -> None:
     ap.add_argument("--relax", type=float, default=2.0)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--label", default="")
+    ap.add_argument("--ewald-threads", type=int, default=None,
+                    help="ChargedOptions.ewald_threads (default: the options' default)")
     a = ap.parse_args()
     s = load_or_make(a.state, a.n, a.nu, a.gamma, a.relax)
     n = s.n_particles
-    dyn = ChargedDynamics(s)
+    kw = {} if a.ewald_threads is None else {"ewald_threads": a.ewald_threads}
+    dyn = ChargedDynamics(s, **kw)
     h = dyn.time_step * dyn.mts_ratio
     dyn.advance(s.time + 5 * h)  # warm-up: compile, lists
     w0 = time.perf_counter()

@@ -430,6 +430,25 @@ def test_parameters_readable_and_overridable():
     assert auto.estimated_error <= auto.accuracy
 
 
+def test_fixed_mesh_or_k_max_tunes_alpha_to_the_accuracy():
+    # a fixed mesh (or k_max) used to leave α at the top of the grid (α = 20: the cheapest
+    # real space, whatever the reciprocal error); now α is the cheapest that meets the budget
+    pos, box = random_spheres(100, 0.1, 0)
+    _, fref = reference_forces(100, 0.1, 0)
+    q = np.ones(100)
+    base = Ewald(box, q, accuracy=1e-4)
+    for kw in (dict(method="spme", order=5, mesh=24), dict(method="spme", mesh=20),
+               dict(method="classic", k_max=8)):
+        ew = base.with_parameters(**kw)
+        p = ew.parameters
+        assert p.alpha < 5.0 and p.estimated_error <= ew.accuracy, (kw, p)
+        assert rel_rms(ew.forces(pos), fref) <= ew.accuracy, (kw, p)
+    # unreachable with this mesh at any α: the least estimated error is returned, flagged
+    # by an estimate above the accuracy
+    ew = Ewald(box, q, accuracy=1e-7, method="spme", order=3, mesh=8)
+    assert ew.parameters.estimated_error > ew.accuracy and ew.parameters.alpha < 5.0
+
+
 def test_auto_picks_spme_for_large_n():
     box = (10000 * math.pi / 0.6) ** (1 / 3)
     assert Ewald(box, n_particles=10000, accuracy=1e-4).parameters.method == "spme"

@@ -319,16 +319,25 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
         return c
 
     k_all = {}
+    # a fixed k_max or mesh: only the α whose reciprocal estimate meets its budget are
+    # candidates (without this check the cheapest α is the largest on the grid, whatever
+    # the error); ``rec_err`` keeps the estimates for the fallback below
+    rec_ok = {}
+    rec_err = {}
     for meth in methods:
         if meth == "classic":
             if k_max is not None:
                 k_all["classic"] = np.full(all_alphas.shape, int(k_max), dtype=np.int64)
+                rec_err["classic"] = classic_error(all_alphas, int(k_max), L, d)
+                rec_ok["classic"] = rec_err["classic"] <= all_targets
             else:
                 k_all["classic"] = _solve_k_max(all_alphas, all_targets, L, d)
         else:
             for p in orders:
                 if mesh is not None:
                     k_all[p] = np.full(all_alphas.shape, int(mesh), dtype=np.int64)
+                    rec_err[p] = mesh_error(all_alphas, int(mesh), p, L, d, self_weight)
+                    rec_ok[p] = rec_err[p] <= all_targets
                 else:
                     k_all[p] = _mesh_for(all_alphas, all_targets, p, L, d, self_weight)
     best = None
@@ -337,8 +346,9 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
         for meth in methods:
             if meth == "classic":
                 kms = k_all["classic"][sl]
-                for a, rc, km in zip(alphas, rcs, kms, strict=True):
-                    if km > MAX_KMAX:
+                ok = rec_ok["classic"][sl] if "classic" in rec_ok else None
+                for t, (a, rc, km) in enumerate(zip(alphas, rcs, kms, strict=True)):
+                    if km > MAX_KMAX or (ok is not None and not ok[t]):
                         continue
                     mk = (2.0 * math.pi / 3.0) * km**3
                     cost = real_cost(rc) + C_KVEC * n_particles * mk + T_OVERHEAD
@@ -348,8 +358,9 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
             else:
                 for p in orders:
                     kks = k_all[p][sl]
-                    for a, rc, kk in zip(alphas, rcs, kks, strict=True):
-                        if kk == 0:
+                    ok = rec_ok[p][sl] if p in rec_ok else None
+                    for t, (a, rc, kk) in enumerate(zip(alphas, rcs, kks, strict=True)):
+                        if kk == 0 or (ok is not None and not ok[t]):
                             continue
                         kk = int(kk)
                         cost = (real_cost(rc)
@@ -358,6 +369,24 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
                         cand = (cost, meth, a, rc, None, kk, p)
                         if best is None or cand[0] < best[0]:
                             best = cand
+    if best is None and rec_err:
+        # the fixed k_max/mesh cannot meet the budget at any α: the least estimated error
+        best_err = math.inf
+        for key, errs in rec_err.items():
+            for s, (alphas, rcs, _) in enumerate(grid):
+                for t, (a, rc) in enumerate(zip(alphas, rcs, strict=True)):
+                    e = math.hypot(float(real_error(a, rc, d)), float(errs[bounds[s] + t]))
+                    if e < best_err:
+                        best_err = e
+                        kk = int(k_all[key][bounds[s] + t])
+                        if key == "classic":
+                            mk = (2.0 * math.pi / 3.0) * kk**3
+                            cost = real_cost(rc) + C_KVEC * n_particles * mk + T_OVERHEAD
+                            best = (cost, "classic", a, rc, kk, None, None)
+                        else:
+                            cost = (real_cost(rc) + (C_SPLINE * key**3 + C_SPLINE0) * n_particles
+                                    + C_FFT * kk**3 * math.log2(kk**3) + T_OVERHEAD)
+                            best = (cost, "spme", a, rc, None, kk, key)
     if best is None:
         raise ValueError(
             f"accuracy {accuracy:g} is out of reach within k_max ≤ {MAX_KMAX} / mesh ≤ "
