@@ -368,3 +368,24 @@ def test_combine_replicas_keeps_each_point_once(tmp_path):
         mod.combined_records([tmp_path / "a", tmp_path / "c"])
     with pytest.raises(ValueError, match="no points"):
         mod.combined_records([tmp_path / "nothing"])
+
+
+def _threads_point(packing_fraction, coupling, **kw):
+    import numba
+
+    return {"threads": numba.get_num_threads()}
+
+
+def test_run_point_sets_the_numba_threads_of_each_point():
+    # the Ewald default (ChargedOptions.ewald_threads = None) takes numba's count: a sweep
+    # point must get its share of the cores explicitly, 1 on external executors
+    import numba
+
+    prev = numba.get_num_threads()
+    try:
+        rec = sweep._run_point(_threads_point, POINTS[0].to_dict(), 0)
+        assert rec["result"]["threads"] == 1
+        rec = sweep._run_point(_threads_point, POINTS[0].to_dict(), 0, 2)
+        assert rec["result"]["threads"] == min(2, numba.config.NUMBA_NUM_THREADS)
+    finally:
+        numba.set_num_threads(prev)

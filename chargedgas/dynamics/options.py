@@ -27,8 +27,14 @@ class ChargedOptions:
         error at 1e-3, so the looser outer call costs no accuracy (docs/performance.md).
     mts : multiple time stepping (r-RESPA); ``None`` = on when the outer/inner ratio is ≥ 3.
     outer_ratio : force the MTS outer/inner ratio k (``None``: the rule of ``mts_ratio``).
-    ewald_threads : numba threads of the Ewald sum (1: state points run in parallel
-        processes, and oversubscribed threads are several times slower on a loaded machine).
+    ewald_threads : numba threads (and FFT workers) of the Ewald sum; ``None`` (default) =
+        numba's thread count at each call: every core of a lone process (numba's default
+        NUMBA_NUM_THREADS), cores/jobs in the workers of ``study.sweep.run_sweep``'s local
+        pool and 1 on other executors (``sweep._run_point`` sets it per point), so that
+        state points run in parallel processes never oversubscribe the cores
+        (oversubscribed threads are several times slower on a loaded machine).  Give 1 when
+        several processes are started by hand on the same cores.  The forces do not depend
+        on the thread count (bitwise; tests/test_ewald.py), so neither do trajectories.
     mts_r_on, mts_r_off : switching region of the MTS short-range pair part (d).
     kink_range : single stepping: the kink and curvature corrections run pair by pair over
         r < kink_range·d (+ skin), the rest isotropically (0: over the collision list only).
@@ -49,7 +55,7 @@ class ChargedOptions:
     long_accuracy: float | None = None
     mts: bool | None = None
     outer_ratio: int | None = None
-    ewald_threads: int | None = 1
+    ewald_threads: int | None = None
     mts_r_on: float = 2.0
     mts_r_off: float = 4.0
     kink_range: float = 2.5

@@ -327,8 +327,17 @@ def _init_worker(threads: int) -> None:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
 
 
-def _run_point(point_function: Callable | None, spec: dict, seed: int) -> dict:
-    """Worker side: run one point and return its record (written by the caller)."""
+def _run_point(point_function: Callable | None, spec: dict, seed: int,
+               threads: int = 1) -> dict:
+    """Worker side: run one point and return its record (written by the caller).
+
+    ``threads``: numba threads for this point, set here explicitly (the Ewald sum's default,
+    ``ChargedOptions.ewald_threads = None``, takes numba's current count): cores/jobs for
+    the local pool, 1 on an external or Dask executor, whose workers share the machine with
+    others this process cannot see."""
+    import numba
+
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
     if point_function is None:
         from chargedgas.statepoint import run_state_point as point_function
     s = PointSpec.from_dict(spec)
@@ -350,14 +359,14 @@ def _make_executor(jobs: int | None, scheduler: str | None):
             raise ValueError("a Dask scheduler was given but dask.distributed is not installed; "
                              "pip install 'chargedgas[dask]'") from None
         client = Client(scheduler)
-        return client.get_executor(), client.close
+        return client.get_executor(), client.close, 1
     n = (os.cpu_count() or 1) if jobs is None else jobs
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     threads = max(1, (os.cpu_count() or 1) // n)
     ex = cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
                                 initializer=_init_worker, initargs=(threads,))
-    return ex, None
+    return ex, None, threads
 
 
 def run_sweep(points: Sequence[PointSpec], out_dir: str | os.PathLike, seed: int = 0,
@@ -411,15 +420,19 @@ def run_sweep(points: Sequence[PointSpec], out_dir: str | os.PathLike, seed: int
         from tqdm.auto import tqdm
 
         shutdown = None
+        # numba threads per point (``_run_point``): the cores a local worker has to itself,
+        # 1 on a caller's or Dask executor
+        threads = 1
         if executor is None:
-            executor, shutdown = _make_executor(jobs, scheduler)
+            executor, shutdown, threads = _make_executor(jobs, scheduler)
             own = True
         else:
             own = False
         bar = tqdm(total=len(points), initial=len(records), unit="point", file=sys.stderr,
                    disable=not progress, desc="state points", dynamic_ncols=True)
         try:
-            futs = {executor.submit(_run_point, point_function, p.to_dict(), seeds[p.key]): p
+            futs = {executor.submit(_run_point, point_function, p.to_dict(), seeds[p.key],
+                                    threads): p
                     for p in todo}
             for fut in cf.as_completed(futs):
                 p = futs[fut]
