@@ -30,7 +30,7 @@ GATHER_CHUNK = 256
 
 TEMPLATE = '''
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_{P}(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -76,7 +76,7 @@ def spread_{P}(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_{P}(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -154,7 +154,7 @@ def bspline_source(p: int) -> str:
     lines = [
         "",
         "",
-        "@njit(parallel=True, cache=True, error_model=\"numpy\")",
+        "@njit(parallel=True, cache=True, nogil=True, error_model=\"numpy\")",
         f"def bspline_{p}(positions, scale, w_all, d_all, first, perm):",
         "    n = positions.shape[0]",
         "    for t in prange(n):",

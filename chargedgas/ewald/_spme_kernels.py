@@ -10,7 +10,7 @@ from numba import njit, prange
 GATHER_CHUNK = 256
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_4(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -56,7 +56,7 @@ def spread_4(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_4(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -126,7 +126,7 @@ def gather_4(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     return energy
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def bspline_4(positions, scale, w_all, d_all, first, perm):
     n = positions.shape[0]
     for t in prange(n):
@@ -167,7 +167,7 @@ def bspline_4(positions, scale, w_all, d_all, first, perm):
             d_all[o + 3] = d0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_5(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -213,7 +213,7 @@ def spread_5(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_5(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -283,7 +283,7 @@ def gather_5(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     return energy
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def bspline_5(positions, scale, w_all, d_all, first, perm):
     n = positions.shape[0]
     for t in prange(n):
@@ -334,7 +334,7 @@ def bspline_5(positions, scale, w_all, d_all, first, perm):
             d_all[o + 4] = d0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_6(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -380,7 +380,7 @@ def spread_6(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_6(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -450,7 +450,7 @@ def gather_6(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     return energy
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def bspline_6(positions, scale, w_all, d_all, first, perm):
     n = positions.shape[0]
     for t in prange(n):
@@ -512,7 +512,7 @@ def bspline_6(positions, scale, w_all, d_all, first, perm):
             d_all[o + 5] = d0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_7(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -558,7 +558,7 @@ def spread_7(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_7(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -628,7 +628,7 @@ def gather_7(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     return energy
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def bspline_7(positions, scale, w_all, d_all, first, perm):
     n = positions.shape[0]
     for t in prange(n):
@@ -702,7 +702,7 @@ def bspline_7(positions, scale, w_all, d_all, first, perm):
             d_all[o + 6] = d0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def spread_8(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
     g = grid.reshape(-1)
     g[:] = 0.0
@@ -748,7 +748,7 @@ def spread_8(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
                                 g[row + iz[c]] += wab * wz[c]
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def gather_8(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     n = first.shape[0]
     g = phi.reshape(-1)
@@ -818,7 +818,7 @@ def gather_8(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
     return energy
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def bspline_8(positions, scale, w_all, d_all, first, perm):
     n = positions.shape[0]
     for t in prange(n):

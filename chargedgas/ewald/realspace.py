@@ -199,7 +199,7 @@ def _fast_erfc_max_error(n: int = 200001) -> tuple[float, float]:
     return e1, e2
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def real_space_cells(positions, charges, box_length, alpha, r_cut, n_cells, reach, table,
                      forces):
     """Cell-list real-space sum; writes ``forces`` (N, 3), returns (energy, min pair r²).
@@ -340,7 +340,7 @@ def _collect(ox, oy, oz, xs, ys, zs, t_lo, t_hi, rc2, bt, brx, bry, brz, br2, k)
     return k
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def real_space_cells_half(positions, charges, box_length, alpha, r_cut, n_cells, reach,
                           table, forces, fbuf, fast=False):
     """Cell-list real-space sum, each pair once (Newton's third law); same contract as
@@ -560,7 +560,7 @@ def real_space_cells_half(positions, charges, box_length, alpha, r_cut, n_cells,
     return energy, mr
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def real_space_images(positions, charges, box_length, alpha, r_cut, forces):
     """All pairs and all periodic images within ``r_cut`` (any r_cut, including > L/2).
 

@@ -52,7 +52,7 @@ def bspline_weights(w, order, c, dc):
     c[0] = w * c[0] * inv
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mesh_order(positions, box_length, mesh):
     """(perm, row_start): particles sorted by mesh column (⌊u_x⌋, ⌊u_y⌋), counting sort.
 
@@ -95,7 +95,7 @@ def spread_blocks(mesh: int, order: int) -> int:
     return nb if nb >= 2 else 1
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def bspline_all(positions, scale, order, w_all, d_all, first, perm):
     """B-spline weights of every particle and axis, computed once per call, stored in the
     slots of ``perm`` (mesh order, ``mesh_order``): slot t holds particle i = perm[t], so the
@@ -145,7 +145,7 @@ def bspline_all(positions, scale, order, w_all, d_all, first, perm):
                 d_all[o + jj] = tmp
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def spread(w_all, first, charges, mesh, order, grid, perm, row_start, n_blocks):
     """Fill ``grid`` (K, K, K) with the B-spline charge mesh Q (weights from ``bspline_all``,
     in the slots of ``perm``).
@@ -199,7 +199,7 @@ def spread(w_all, first, charges, mesh, order, grid, perm, row_start, n_blocks):
 GATHER_CHUNK = 256
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def gather(w_all, d_all, first, charges, scale, mesh, order, phi, forces, perm):
     """F_i = −q_i Σ_k φ(k) ∇_i Π_d M_p(u_id − k_d); writes ``forces`` (N, 3).
 

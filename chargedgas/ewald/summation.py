@@ -12,7 +12,9 @@ background term vanishes for neutral systems and does not change the forces.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
+import os
 
 import numba
 import numpy as np
@@ -183,6 +185,25 @@ def _total_forces(f_real, f_rec, remove_mean, out, work):
         out[i, 2] = c
         work[i] = (a * a + b * b) + c * c
     return math.sqrt(_pairwise_sum(work, 0, n) / n)
+
+
+_POOL: list = []  # [(pid, ThreadPoolExecutor)]: the real-space helper thread of this process
+
+
+def _real_space_pool() -> cf.ThreadPoolExecutor:
+    """One helper thread per process for the real-space part (re-made after a fork, whose
+    child has the pool object but not its thread)."""
+    pid = os.getpid()
+    if not _POOL or _POOL[0][0] != pid:
+        _POOL[:] = [(pid, cf.ThreadPoolExecutor(max_workers=1,
+                                                thread_name_prefix="chargedgas-ewald-real"))]
+    return _POOL[0][1]
+
+
+def _real_space_on(threads, x, q, box_length, alpha, r_cut, forces, work):
+    """``real_space`` with ``threads`` numba threads (numba's count is per Python thread)."""
+    numba.set_num_threads(threads)
+    return real_space(x, q, box_length, alpha, r_cut, forces, work)
 
 
 def _check_positions(positions, box_length: float) -> np.ndarray:
@@ -441,25 +462,47 @@ class Ewald:
             q = self.charges
         else:
             q = _check_charges(charges, self.n_particles)
-        threads = self.threads or numba.get_num_threads()
+        threads = min(self.threads or numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
         prev = numba.get_num_threads()
-        if threads != prev:
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        try:
-            p = self._params
-            e_real, min_r2 = real_space(x, q, self.box_length, p.alpha, p.r_cut, self._f_real,
-                                        self._work)
+        p = self._params
+        if threads >= 2 and p.method == "spme":
+            # real space and the SPME mesh part are independent: real space runs on a helper
+            # thread (⌊T/2⌋ numba threads) while the mesh part runs here on the rest, because
+            # the mesh part (FFTs, the K³ passes) scales poorly over threads; every kernel
+            # is thread-count independent, so the sums are bitwise those of one thread
+            n_real = threads // 2
+            fut = _real_space_pool().submit(_real_space_on, n_real, x, q, self.box_length,
+                                            p.alpha, p.r_cut, self._f_real, self._work)
+            n_rec = threads - n_real
+            if n_rec != prev:
+                numba.set_num_threads(n_rec)
+            try:
+                e_rec = self._spme(x, q, self._f_rec, workers=n_rec)
+            finally:
+                cf.wait([fut])  # the helper writes self._f_real: never leave it running
+                if n_rec != prev:
+                    numba.set_num_threads(prev)
+            e_real, min_r2 = fut.result()
             if min_r2 == 0.0:
                 raise ValueError("two particles coincide (zero separation): Coulomb energy "
                                  "is infinite")
-            if p.method == "classic":
-                e_rec = classic_reciprocal(x, q, self.box_length, self._mvec, self._coef,
-                                           p.k_max, self._f_rec)
-            else:
-                e_rec = self._spme(x, q, self._f_rec, workers=threads)
-        finally:
+        else:
             if threads != prev:
-                numba.set_num_threads(prev)
+                numba.set_num_threads(threads)
+            try:
+                e_real, min_r2 = real_space(x, q, self.box_length, p.alpha, p.r_cut,
+                                            self._f_real, self._work)
+                if min_r2 == 0.0:
+                    raise ValueError("two particles coincide (zero separation): Coulomb "
+                                     "energy is infinite")
+                if p.method == "classic":
+                    e_rec = classic_reciprocal(x, q, self.box_length, self._mvec, self._coef,
+                                               p.k_max, self._f_rec)
+                else:
+                    e_rec = self._spme(x, q, self._f_rec, workers=threads)
+            finally:
+                if threads != prev:
+                    numba.set_num_threads(prev)
         q2 = float((q * q).sum())
         qsum = float(q.sum())
         volume = self.box_length**3
