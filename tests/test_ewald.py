@@ -449,6 +449,17 @@ def test_fixed_mesh_or_k_max_tunes_alpha_to_the_accuracy():
     assert ew.parameters.estimated_error > ew.accuracy and ew.parameters.alpha < 5.0
 
 
+def test_mesh_search_over_orders_is_bitwise_the_per_order_search():
+    box = (10000 * math.pi / 0.6) ** (1 / 3)
+    alphas = np.geomspace(0.3 / box, 20.0, 240)
+    targets = np.repeat([3e-5, 6e-5, 1e-3], 80)
+    for sw in (box**3 / 10000, 2.5 * box**3 / 10000):
+        stacked = tuning._mesh_for_orders(alphas, targets, tuning.AUTO_ORDERS, box, 1.0, sw)
+        for p in tuning.AUTO_ORDERS:
+            assert np.array_equal(stacked[p],
+                                  tuning._mesh_for(alphas, targets, p, box, 1.0, sw)), p
+
+
 def test_auto_picks_spme_for_large_n():
     box = (10000 * math.pi / 0.6) ** (1 / 3)
     assert Ewald(box, n_particles=10000, accuracy=1e-4).parameters.method == "spme"

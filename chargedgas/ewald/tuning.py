@@ -332,14 +332,13 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
                 rec_ok["classic"] = rec_err["classic"] <= all_targets
             else:
                 k_all["classic"] = _solve_k_max(all_alphas, all_targets, L, d)
-        else:
+        elif mesh is not None:
             for p in orders:
-                if mesh is not None:
-                    k_all[p] = np.full(all_alphas.shape, int(mesh), dtype=np.int64)
-                    rec_err[p] = mesh_error(all_alphas, int(mesh), p, L, d, self_weight)
-                    rec_ok[p] = rec_err[p] <= all_targets
-                else:
-                    k_all[p] = _mesh_for(all_alphas, all_targets, p, L, d, self_weight)
+                k_all[p] = np.full(all_alphas.shape, int(mesh), dtype=np.int64)
+                rec_err[p] = mesh_error(all_alphas, int(mesh), p, L, d, self_weight)
+                rec_ok[p] = rec_err[p] <= all_targets
+        else:
+            k_all.update(_mesh_for_orders(all_alphas, all_targets, orders, L, d, self_weight))
     best = None
     for s, (alphas, rcs, _) in enumerate(grid):
         sl = slice(bounds[s], bounds[s + 1])
@@ -363,9 +362,7 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
                         if kk == 0 or (ok is not None and not ok[t]):
                             continue
                         kk = int(kk)
-                        cost = (real_cost(rc)
-                                + (C_SPLINE * p**3 + C_SPLINE0) * n_particles
-                                + C_FFT * kk**3 * math.log2(kk**3) + T_OVERHEAD)
+                        cost = _spme_cost(real_cost(rc), p, kk, n_particles)
                         cand = (cost, meth, a, rc, None, kk, p)
                         if best is None or cand[0] < best[0]:
                             best = cand
@@ -403,6 +400,76 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
         estimated_real_error=e_real, estimated_reciprocal_error=e_k,
         estimated_cost_seconds=float(cost), force_scale=float(force_scale),
         closest_approach=d)
+
+
+def _mesh_for_orders(alphas, target, orders, box_length: float, d: float,
+                     self_weight: float) -> dict:
+    """``_mesh_for`` for several orders at once: {p: K per α}.  One bisection over the
+    stacked (order, α) elements, with ``_table_lookup`` and ``mesh_error`` written out
+    elementwise (the same operations on each element, the order's table for its segment),
+    so every K is bitwise the one ``_mesh_for`` gives (tests/test_ewald.py); numpy's
+    per-call overhead, most of the tuner's time, is paid once instead of once per order."""
+    alphas = np.atleast_1d(np.asarray(alphas, float))
+    target = np.broadcast_to(np.asarray(target, float), alphas.shape)
+    orders = [int(p) for p in orders]
+    n = alphas.shape[0]
+    seg = [r * n for r in range(len(orders) + 1)]
+    a = np.tile(alphas, len(orders))
+    tgt = np.tile(target, len(orders))
+    lx = None
+    cols = []  # per column (c_p, σ_p): (ly per order, ly[0], low slope, ly[-1], high slope)
+    for k in range(2):
+        lys, y0, s0, y1, s1 = [], [], [], [], []
+        for r, p in enumerate(orders):
+            lx, tab = _log_table(p)
+            ly, lo_slope, hi_slope = tab[k]
+            m = seg[r + 1] - seg[r]
+            lys.append(ly)
+            y0.append(np.full(m, ly[0]))
+            s0.append(np.full(m, lo_slope))
+            y1.append(np.full(m, ly[-1]))
+            s1.append(np.full(m, hi_slope))
+        cols.append((lys, np.concatenate(y0), np.concatenate(s0), np.concatenate(y1),
+                     np.concatenate(s1)))
+    # the α-only factors of mesh_error, hoisted out of the loop (the same values)
+    ad = a * d
+    a4 = a**4
+    lo = np.full(a.shape, 1e-6)
+    hi = np.full(a.shape, 4.0)
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        x = a * box_length / (box_length * a / mid)  # mesh_error's x at K = Lα/mid
+        xv = np.log(x)
+        vals = []
+        for lys, y0, s0, y1, s1 in cols:
+            y = np.empty(a.shape)
+            for r, ly in enumerate(lys):
+                y[seg[r]:seg[r + 1]] = np.interp(xv[seg[r]:seg[r + 1]], lx, ly)
+            y = np.where(xv < lx[0], y0 + s0 * (xv - lx[0]), y)
+            y = np.where(xv > lx[-1], y1 + s1 * (xv - lx[-1]), y)
+            vals.append(np.exp(y))
+        c, sigma = vals
+        err = np.sqrt(ad * c / (4.0 * np.pi)
+                      + a4 * sigma**2 * d * self_weight / (4.0 * np.pi))
+        ok = err <= tgt
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    k_needed = box_length * a / lo
+    out = {}
+    for r, p in enumerate(orders):
+        kr = np.zeros(n, dtype=np.int64)
+        for i, kn in enumerate(k_needed[seg[r]:seg[r + 1]]):
+            if kn <= MAX_MESH:
+                k = _fast_mesh(kn, p)
+                kr[i] = k if k <= MAX_MESH else 0
+        out[p] = kr
+    return out
+
+
+def _spme_cost(real, order: int, mesh: int, n_particles: int) -> float:
+    """Modelled SPME call: real-space cost + splines + FFT + overhead (module docstring)."""
+    return (real + (C_SPLINE * order**3 + C_SPLINE0) * n_particles
+            + C_FFT * mesh**3 * math.log2(mesh**3) + T_OVERHEAD)
 
 
 def _mesh_for(alphas, target, order: int, box_length: float, d: float,
