@@ -200,6 +200,16 @@ def _real_space_pool() -> cf.ThreadPoolExecutor:
     return _POOL[0][1]
 
 
+def _threadsafe_layer() -> bool:
+    """True once numba's threading layer is known to allow parallel kernels launched from two
+    Python threads at once (omp, tbb; not workqueue).  Unknown before the first parallel
+    kernel has run: then False, and that call runs its parts one after the other."""
+    try:
+        return numba.threading_layer() in ("omp", "tbb")
+    except ValueError:  # no parallel kernel has run yet in this process
+        return False
+
+
 def _real_space_on(threads, x, q, box_length, alpha, r_cut, forces, work):
     """``real_space`` with ``threads`` numba threads (numba's count is per Python thread)."""
     numba.set_num_threads(threads)
@@ -251,7 +261,10 @@ class Ewald:
         stay fixed).  Keeps the accuracy contract when the force scale drifts (cooling,
         growing Coulomb correlations); the call that detects the drift still used the old
         parameters.  False: parameters never change after construction/``calibrate``.
-    threads : numba threads and scipy.fft workers (default: ``numba.get_num_threads()``).
+    threads : numba threads and scipy.fft workers (default: ``numba.get_num_threads()`` at
+        each call).  With SPME and ≥ 2 threads the real-space part runs on a helper thread
+        (⌊threads/2⌋ numba threads) while the mesh part runs on the others; the results do
+        not depend on the thread count (bitwise).
 
     The energy/forces follow the module docstring; ``parameters`` holds α, r_cut, k_max or
     (mesh, order) and the estimated errors.  The real-space part includes every pair with
@@ -465,7 +478,7 @@ class Ewald:
         threads = min(self.threads or numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
         prev = numba.get_num_threads()
         p = self._params
-        if threads >= 2 and p.method == "spme":
+        if threads >= 2 and p.method == "spme" and _threadsafe_layer():
             # real space and the SPME mesh part are independent: real space runs on a helper
             # thread (⌊T/2⌋ numba threads) while the mesh part runs here on the rest, because
             # the mesh part (FFTs, the K³ passes) scales poorly over threads; every kernel
