@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 
 import numba
 import numpy as np
@@ -356,6 +357,28 @@ def test_results_independent_of_thread_count():
             out.append(ew.energy_forces(pos))
         assert out[0][0] == out[1][0]
         assert np.array_equal(out[0][1], out[1][1])
+
+
+def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
+    # SPME on ≥ 2 threads: real space on a helper thread beside the mesh part
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 numba threads")
+    from chargedgas.ewald import summation
+
+    pos, box = random_spheres(2000, 0.1, 3)
+    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
+    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=2)
+    assert ew.parameters.r_cut < box / 3  # the cell kernel, not the image sum
+    for _ in range(2):
+        e2, f2 = ew.energy_forces(pos)
+        assert e2 == e1 and np.array_equal(f2, f1)
+    assert summation._POOL and summation._POOL[0][0] == os.getpid()
+    bad = pos.copy()
+    bad[1] = bad[0]
+    with pytest.raises(ValueError, match="coincide"):
+        ew.energy_forces(bad)
+    assert np.array_equal(ew.energy_forces(pos)[1], f1)  # the helper is free again
 
 
 # --------------------------------------------------------------------------- accuracy
