@@ -592,3 +592,14 @@ def test_mts_nve_drift_stays_small():
     (on,) = measure_drift(200, 0.05, 4.0, 7, factors=(1.0,), variants=("on",), starts=4,
                           collisions_per_particle=20, mts=True)
     assert abs(on["drift_per_collision"]) < 5e-4, on
+
+
+def test_default_ewald_threads_one_below_the_parallel_size():
+    # ewald_threads = None: numba's count from PARALLEL_EWALD_MIN_N particles on, 1 below
+    from chargedgas.dynamics import integrator
+
+    for n, expect in ((200, 1), (integrator.PARALLEL_EWALD_MIN_N, None)):
+        s = random_fluid(n, 0.1, seed=1)
+        set_charges(s, coupling=1.0)
+        assert ChargedDynamics(s).coulomb.threads == expect
+        assert ChargedDynamics(s, ewald_threads=2).coulomb.threads == 2
