@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 
 import numba
 import numpy as np
@@ -358,6 +359,28 @@ def test_results_independent_of_thread_count():
         assert np.array_equal(out[0][1], out[1][1])
 
 
+def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
+    # SPME on ≥ 2 threads: real space on a helper thread beside the mesh part
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 numba threads")
+    from chargedgas.ewald import summation
+
+    pos, box = random_spheres(2000, 0.1, 3)
+    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
+    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=2)
+    assert ew.parameters.r_cut < box / 3  # the cell kernel, not the image sum
+    for _ in range(2):
+        e2, f2 = ew.energy_forces(pos)
+        assert e2 == e1 and np.array_equal(f2, f1)
+    assert summation._POOL and summation._POOL[0][0] == os.getpid()
+    bad = pos.copy()
+    bad[1] = bad[0]
+    with pytest.raises(ValueError, match="coincide"):
+        ew.energy_forces(bad)
+    assert np.array_equal(ew.energy_forces(pos)[1], f1)  # the helper is free again
+
+
 # --------------------------------------------------------------------------- accuracy
 ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 
@@ -428,6 +451,36 @@ def test_parameters_readable_and_overridable():
     assert auto.parameters.method in METHODS
     # tuning balances the estimated real and reciprocal errors below the accuracy
     assert auto.estimated_error <= auto.accuracy
+
+
+def test_fixed_mesh_or_k_max_tunes_alpha_to_the_accuracy():
+    # a fixed mesh (or k_max) used to leave α at the top of the grid (α = 20: the cheapest
+    # real space, whatever the reciprocal error); now α is the cheapest that meets the budget
+    pos, box = random_spheres(100, 0.1, 0)
+    _, fref = reference_forces(100, 0.1, 0)
+    q = np.ones(100)
+    base = Ewald(box, q, accuracy=1e-4)
+    for kw in (dict(method="spme", order=5, mesh=24), dict(method="spme", mesh=20),
+               dict(method="classic", k_max=8)):
+        ew = base.with_parameters(**kw)
+        p = ew.parameters
+        assert p.alpha < 5.0 and p.estimated_error <= ew.accuracy, (kw, p)
+        assert rel_rms(ew.forces(pos), fref) <= ew.accuracy, (kw, p)
+    # unreachable with this mesh at any α: the least estimated error is returned, flagged
+    # by an estimate above the accuracy
+    ew = Ewald(box, q, accuracy=1e-7, method="spme", order=3, mesh=8)
+    assert ew.parameters.estimated_error > ew.accuracy and ew.parameters.alpha < 5.0
+
+
+def test_mesh_search_over_orders_is_bitwise_the_per_order_search():
+    box = (10000 * math.pi / 0.6) ** (1 / 3)
+    alphas = np.geomspace(0.3 / box, 20.0, 240)
+    targets = np.repeat([3e-5, 6e-5, 1e-3], 80)
+    for sw in (box**3 / 10000, 2.5 * box**3 / 10000):
+        stacked = tuning._mesh_for_orders(alphas, targets, tuning.AUTO_ORDERS, box, 1.0, sw)
+        for p in tuning.AUTO_ORDERS:
+            assert np.array_equal(stacked[p],
+                                  tuning._mesh_for(alphas, targets, p, box, 1.0, sw)), p
 
 
 def test_auto_picks_spme_for_large_n():

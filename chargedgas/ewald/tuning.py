@@ -229,7 +229,8 @@ def _solve_r_cut(alpha, target, d):
 
 
 def _solve_k_max(alpha, target, box_length, d):
-    """Smallest integer k_max ≥ 1 with ε_k ≤ target (scan, vectorised over α)."""
+    """Smallest integer k_max ≥ 1 with ε_k ≤ target (a number or one per α; scan,
+    vectorised over α)."""
     alpha = np.atleast_1d(alpha)
     out = np.full(alpha.shape, MAX_KMAX + 1, dtype=np.int64)
     for k in range(MAX_KMAX, 0, -1):
@@ -249,7 +250,12 @@ def _real_cost(n, box_length, r_cut):
 
 
 def _fast_mesh(k_needed: float, order: int) -> int:
-    k = max(int(math.ceil(k_needed)), order, 4)
+    return _next_fast_len(max(int(math.ceil(k_needed)), order, 4))
+
+
+@functools.lru_cache(maxsize=1024)
+def _next_fast_len(k: int) -> int:
+    """scipy's next FFT-friendly length ≥ k (cached: the tuner asks for ~10⁴ per call)."""
     return int(scipy.fft.next_fast_len(k, real=True))
 
 
@@ -271,8 +277,21 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
     total = SAFETY * accuracy / force_scale_ratio
     # the real/reciprocal split of the error budget ε_real² + ε_k² = total² is tuned too
     free = alpha is None and r_cut is None and k_max is None and mesh is None
-    best = None
-    for share in (SPLITS if free else (0.5,)):
+    shares = SPLITS if free else (0.5,)
+    if method != "auto":
+        methods = [method]
+    elif mesh is not None or order is not None:
+        methods = ["spme"]
+    elif k_max is not None:
+        methods = ["classic"]
+    else:
+        methods = ["classic", "spme"]
+    orders = [int(order)] if order is not None else list(AUTO_ORDERS)
+    # the (α, r_c) grid of every share first, so that the k_max / mesh searches run once over
+    # all shares (elementwise the same arithmetic as one share at a time) and each r_c's
+    # real-space cost is modelled once, not once per method and order
+    grid = []
+    for share in shares:
         t_real = total * math.sqrt(share)
         t_k = total * math.sqrt(1.0 - share)
         if alpha is not None:
@@ -287,45 +306,84 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
             rcs = np.full(alphas.shape, float(r_cut))
         else:
             rcs = _solve_r_cut(alphas, t_real, d)
-        if method != "auto":
-            methods = [method]
-        elif mesh is not None or order is not None:
-            methods = ["spme"]
-        elif k_max is not None:
-            methods = ["classic"]
+        grid.append((alphas, rcs, t_k))
+    all_alphas = np.concatenate([g[0] for g in grid])
+    all_targets = np.concatenate([np.full(g[0].shape, g[2]) for g in grid])
+    bounds = np.cumsum([0] + [g[0].shape[0] for g in grid])
+    real_costs: dict = {}
+
+    def real_cost(rc):
+        c = real_costs.get(rc)
+        if c is None:
+            c = real_costs[rc] = _real_cost(n_particles, L, rc)
+        return c
+
+    k_all = {}
+    # a fixed k_max or mesh: only the α whose reciprocal estimate meets its budget are
+    # candidates (without this check the cheapest α is the largest on the grid, whatever
+    # the error); ``rec_err`` keeps the estimates for the fallback below
+    rec_ok = {}
+    rec_err = {}
+    for meth in methods:
+        if meth == "classic":
+            if k_max is not None:
+                k_all["classic"] = np.full(all_alphas.shape, int(k_max), dtype=np.int64)
+                rec_err["classic"] = classic_error(all_alphas, int(k_max), L, d)
+                rec_ok["classic"] = rec_err["classic"] <= all_targets
+            else:
+                k_all["classic"] = _solve_k_max(all_alphas, all_targets, L, d)
+        elif mesh is not None:
+            for p in orders:
+                k_all[p] = np.full(all_alphas.shape, int(mesh), dtype=np.int64)
+                rec_err[p] = mesh_error(all_alphas, int(mesh), p, L, d, self_weight)
+                rec_ok[p] = rec_err[p] <= all_targets
         else:
-            methods = ["classic", "spme"]
+            k_all.update(_mesh_for_orders(all_alphas, all_targets, orders, L, d, self_weight))
+    best = None
+    for s, (alphas, rcs, _) in enumerate(grid):
+        sl = slice(bounds[s], bounds[s + 1])
         for meth in methods:
             if meth == "classic":
-                if k_max is not None:
-                    kms = np.full(alphas.shape, int(k_max), dtype=np.int64)
-                else:
-                    kms = _solve_k_max(alphas, t_k, L, d)
-                for a, rc, km in zip(alphas, rcs, kms, strict=True):
-                    if km > MAX_KMAX:
+                kms = k_all["classic"][sl]
+                ok = rec_ok["classic"][sl] if "classic" in rec_ok else None
+                for t, (a, rc, km) in enumerate(zip(alphas, rcs, kms, strict=True)):
+                    if km > MAX_KMAX or (ok is not None and not ok[t]):
                         continue
                     mk = (2.0 * math.pi / 3.0) * km**3
-                    cost = _real_cost(n_particles, L, rc) + C_KVEC * n_particles * mk + T_OVERHEAD
+                    cost = real_cost(rc) + C_KVEC * n_particles * mk + T_OVERHEAD
                     cand = (cost, meth, a, rc, int(km), None, None)
                     if best is None or cand[0] < best[0]:
                         best = cand
             else:
-                orders = [int(order)] if order is not None else list(AUTO_ORDERS)
                 for p in orders:
-                    if mesh is not None:
-                        kks = np.full(alphas.shape, int(mesh), dtype=np.int64)
-                    else:
-                        kks = _mesh_for(alphas, t_k, p, L, d, self_weight)
-                    for a, rc, kk in zip(alphas, rcs, kks, strict=True):
-                        if kk == 0:
+                    kks = k_all[p][sl]
+                    ok = rec_ok[p][sl] if p in rec_ok else None
+                    for t, (a, rc, kk) in enumerate(zip(alphas, rcs, kks, strict=True)):
+                        if kk == 0 or (ok is not None and not ok[t]):
                             continue
                         kk = int(kk)
-                        cost = (_real_cost(n_particles, L, rc)
-                                + (C_SPLINE * p**3 + C_SPLINE0) * n_particles
-                                + C_FFT * kk**3 * math.log2(kk**3) + T_OVERHEAD)
+                        cost = _spme_cost(real_cost(rc), p, kk, n_particles)
                         cand = (cost, meth, a, rc, None, kk, p)
                         if best is None or cand[0] < best[0]:
                             best = cand
+    if best is None and rec_err:
+        # the fixed k_max/mesh cannot meet the budget at any α: the least estimated error
+        best_err = math.inf
+        for key, errs in rec_err.items():
+            for s, (alphas, rcs, _) in enumerate(grid):
+                for t, (a, rc) in enumerate(zip(alphas, rcs, strict=True)):
+                    e = math.hypot(float(real_error(a, rc, d)), float(errs[bounds[s] + t]))
+                    if e < best_err:
+                        best_err = e
+                        kk = int(k_all[key][bounds[s] + t])
+                        if key == "classic":
+                            mk = (2.0 * math.pi / 3.0) * kk**3
+                            cost = real_cost(rc) + C_KVEC * n_particles * mk + T_OVERHEAD
+                            best = (cost, "classic", a, rc, kk, None, None)
+                        else:
+                            cost = (real_cost(rc) + (C_SPLINE * key**3 + C_SPLINE0) * n_particles
+                                    + C_FFT * kk**3 * math.log2(kk**3) + T_OVERHEAD)
+                            best = (cost, "spme", a, rc, None, kk, key)
     if best is None:
         raise ValueError(
             f"accuracy {accuracy:g} is out of reach within k_max ≤ {MAX_KMAX} / mesh ≤ "
@@ -344,9 +402,80 @@ def tune(box_length: float, n_particles: int, accuracy: float, method: str,
         closest_approach=d)
 
 
-def _mesh_for(alphas, target: float, order: int, box_length: float, d: float,
+def _mesh_for_orders(alphas, target, orders, box_length: float, d: float,
+                     self_weight: float) -> dict:
+    """``_mesh_for`` for several orders at once: {p: K per α}.  One bisection over the
+    stacked (order, α) elements, with ``_table_lookup`` and ``mesh_error`` written out
+    elementwise (the same operations on each element, the order's table for its segment),
+    so every K is bitwise the one ``_mesh_for`` gives (tests/test_ewald.py); numpy's
+    per-call overhead, most of the tuner's time, is paid once instead of once per order."""
+    alphas = np.atleast_1d(np.asarray(alphas, float))
+    target = np.broadcast_to(np.asarray(target, float), alphas.shape)
+    orders = [int(p) for p in orders]
+    n = alphas.shape[0]
+    seg = [r * n for r in range(len(orders) + 1)]
+    a = np.tile(alphas, len(orders))
+    tgt = np.tile(target, len(orders))
+    lx = None
+    cols = []  # per column (c_p, σ_p): (ly per order, ly[0], low slope, ly[-1], high slope)
+    for k in range(2):
+        lys, y0, s0, y1, s1 = [], [], [], [], []
+        for r, p in enumerate(orders):
+            lx, tab = _log_table(p)
+            ly, lo_slope, hi_slope = tab[k]
+            m = seg[r + 1] - seg[r]
+            lys.append(ly)
+            y0.append(np.full(m, ly[0]))
+            s0.append(np.full(m, lo_slope))
+            y1.append(np.full(m, ly[-1]))
+            s1.append(np.full(m, hi_slope))
+        cols.append((lys, np.concatenate(y0), np.concatenate(s0), np.concatenate(y1),
+                     np.concatenate(s1)))
+    # the α-only factors of mesh_error, hoisted out of the loop (the same values)
+    ad = a * d
+    a4 = a**4
+    lo = np.full(a.shape, 1e-6)
+    hi = np.full(a.shape, 4.0)
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        x = a * box_length / (box_length * a / mid)  # mesh_error's x at K = Lα/mid
+        xv = np.log(x)
+        vals = []
+        for lys, y0, s0, y1, s1 in cols:
+            y = np.empty(a.shape)
+            for r, ly in enumerate(lys):
+                y[seg[r]:seg[r + 1]] = np.interp(xv[seg[r]:seg[r + 1]], lx, ly)
+            y = np.where(xv < lx[0], y0 + s0 * (xv - lx[0]), y)
+            y = np.where(xv > lx[-1], y1 + s1 * (xv - lx[-1]), y)
+            vals.append(np.exp(y))
+        c, sigma = vals
+        err = np.sqrt(ad * c / (4.0 * np.pi)
+                      + a4 * sigma**2 * d * self_weight / (4.0 * np.pi))
+        ok = err <= tgt
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    k_needed = box_length * a / lo
+    out = {}
+    for r, p in enumerate(orders):
+        kr = np.zeros(n, dtype=np.int64)
+        for i, kn in enumerate(k_needed[seg[r]:seg[r + 1]]):
+            if kn <= MAX_MESH:
+                k = _fast_mesh(kn, p)
+                kr[i] = k if k <= MAX_MESH else 0
+        out[p] = kr
+    return out
+
+
+def _spme_cost(real, order: int, mesh: int, n_particles: int) -> float:
+    """Modelled SPME call: real-space cost + splines + FFT + overhead (module docstring)."""
+    return (real + (C_SPLINE * order**3 + C_SPLINE0) * n_particles
+            + C_FFT * mesh**3 * math.log2(mesh**3) + T_OVERHEAD)
+
+
+def _mesh_for(alphas, target, order: int, box_length: float, d: float,
               self_weight: float):
-    """Smallest FFT-friendly K per α with ε_mesh ≤ target; 0 where beyond MAX_MESH."""
+    """Smallest FFT-friendly K per α with ε_mesh ≤ target (a number or one per α); 0 where
+    beyond MAX_MESH."""
     alphas = np.atleast_1d(np.asarray(alphas, float))
     # ε_mesh grows monotonically with x = hα: bisect on log x, vectorised over α
     lo = np.full(alphas.shape, 1e-6)
