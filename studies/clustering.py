@@ -5,6 +5,9 @@ results and figures in docs/clustering.md).
     # the runs (finished runs are skipped, interrupted ones resume from their checkpoint)
     python studies/clustering.py run --preset main
     python studies/clustering.py run --restitution 0.7 --packing-fraction 0.1 --seeds 1 2 3
+    # k workers on one machine share the run list (a lock per run); give each cores/k threads
+    python studies/clustering.py run --preset main --threads 1 &
+    python studies/clustering.py run --preset main --threads 1 &
     # frame analysis, onsets, figures → data/clustering/summary.json, docs/figures/clustering_*
     python studies/clustering.py analyse
     # a run's frames as extended XYZ for OVITO (charge as a particle property)
@@ -82,8 +85,19 @@ def preset_cases(name: str) -> list:
 
 
 def cmd_run(args) -> int:
+    import numba
+
     from chargedgas.study.clustering import CASES, ClusteringCase, run_case
 
+    if args.threads is not None:
+        # the charged runs' Ewald sums use numba's thread count (ChargedOptions.ewald_threads
+        # = None); several workers with all cores each would oversubscribe the machine
+        top = numba.config.NUMBA_NUM_THREADS
+        if not 1 <= args.threads <= top:
+            print(f"clustering.py run: --threads must be in 1..{top}, got {args.threads}",
+                  file=sys.stderr)
+            return 2
+        numba.set_num_threads(args.threads)
     if args.preset:
         cases = preset_cases(args.preset)
     else:
@@ -149,6 +163,9 @@ def main(argv=None) -> int:
                    help="per run: ends the run there (recorded as its stop reason); "
                         "a killed run resumes")
     r.add_argument("--progress", action="store_true")
+    r.add_argument("--threads", type=int, default=None,
+                   help="numba threads of this worker (default: all cores; cores/k for k "
+                        "workers on one machine)")
     r.add_argument("--out", type=Path, default=OUT)
     a = sub.add_parser("analyse", help="frame analysis, onsets and figures")
     a.add_argument("--out", type=Path, default=OUT)
