@@ -17,7 +17,11 @@ pme     one Coulomb force evaluation, one thread, against OpenMM's CPU PME
 edmd    elastic hard-sphere collisions per second against Smallenburg's C EDMD
         (``anchor_edmd.sh NU N``, variant Cell, only its event loop timed), at
         (N, ν) = (1e4, 0.1), (1e4, 0.3), (1e5, 0.1); ours: ``HardSphereEngine.advance``
-        after 5 collisions per particle of relaxation, best of ``--repeats`` chunks.
+        after 5 collisions per particle of relaxation.  ``--edmd-rounds`` alternations of
+        ours (best of max(3, repeats/2) chunks of 40 collisions per particle) and one C run;
+        the ratio is ours' best over C's best, with the per-round ratios beside it (a single
+        C run against ours' best chunk would favour ours: the C rate scatters by up to 2×
+        between runs at N = 1e5 on this machine).
 step    the charged step: µs per particle-step of ``ChargedDynamics`` at N = 1e4, ν = 0.1,
         Γ = 4, default options (anchor: the issue's 2.5 µs goal; no other program).
 
@@ -270,35 +274,53 @@ def anchor_edmd(nu: float, n: int) -> dict:
             "stderr": r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""}
 
 
-def ours_edmd(n: int, nu: float, repeats: int, per_particle: float = 40.0) -> dict:
-    from chargedgas.engine import HardSphereEngine
+class OursEDMD:
+    """Our engine on the anchor's configuration kind, compiled and relaxed once."""
 
-    state = random_fluid(n, nu, seed=1)
-    eng = HardSphereEngine(state)
-    eng.advance(max_collisions=5 * n // 2)  # compile + relax the MC configuration
-    n_coll = int(per_particle * n / 2)
-    best = None
-    for _ in range(repeats):
-        st = eng.advance(max_collisions=n_coll)
-        rate = st.collisions / st.wall_seconds
-        if best is None or rate > best["collisions_per_second"]:
-            best = {"collisions_per_second": rate,
-                    "events_per_collision": st.diagnostics["events"] / st.collisions,
-                    "crossings_per_collision": st.diagnostics["cell_crossings"] / st.collisions}
-    return best
+    def __init__(self, n: int, nu: float, per_particle: float = 40.0):
+        from chargedgas.engine import HardSphereEngine
+
+        self.engine = HardSphereEngine(random_fluid(n, nu, seed=1))
+        self.engine.advance(max_collisions=5 * n // 2)  # compile + relax the MC configuration
+        self.n_coll = int(per_particle * n / 2)
+
+    def best_of(self, repeats: int) -> dict:
+        best = None
+        for _ in range(repeats):
+            st = self.engine.advance(max_collisions=self.n_coll)
+            rate = st.collisions / st.wall_seconds
+            if best is None or rate > best["collisions_per_second"]:
+                best = {"collisions_per_second": rate,
+                        "events_per_collision": st.diagnostics["events"] / st.collisions,
+                        "crossings_per_collision":
+                            st.diagnostics["cell_crossings"] / st.collisions}
+        return best
 
 
-def run_edmd(repeats, out=print):
+def run_edmd(repeats, rounds=3, out=print):
+    """Per configuration, ``rounds`` alternations of (ours: best of ``repeats`` chunks; the C
+    anchor: one run of 1e7 collisions).  The ratio is best over best (the same statistic for
+    both codes); the median of the per-round ratios is printed beside it."""
     results = []
     for n, nu in EDMD_CASES:
-        ours = ours_edmd(n, nu, repeats)
-        c = anchor_edmd(nu, n)
+        ours_engine = OursEDMD(n, nu)
+        pairs = []
+        for _ in range(rounds):
+            pairs.append((ours_engine.best_of(repeats), anchor_edmd(nu, n)))
+        ours = max((o for o, _ in pairs), key=lambda o: o["collisions_per_second"])
+        c = max((c for _, c in pairs), key=lambda c: c["collisions_per_second"])
         ratio = ours["collisions_per_second"] / c["collisions_per_second"]
+        per_round = [o["collisions_per_second"] / c_["collisions_per_second"] for o, c_ in pairs]
         results.append({"part": "edmd", "N": n, "nu": nu, "ours": ours, "anchor": c,
-                        "ratio_rate_ours_over_c": ratio})
+                        "rounds": [{"ours": o, "anchor": c_} for o, c_ in pairs],
+                        "ratio_rate_ours_over_c": ratio,
+                        "ratio_per_round": per_round,
+                        "ratio_median_round": float(np.median(per_round))})
         out(f"EDMD N={n:>6} nu={nu}  ours {ours['collisions_per_second'] / 1e6:.3f} M coll/s "
             f"({ours['events_per_collision']:.2f} events/coll)  "
-            f"C {c['collisions_per_second'] / 1e6:.3f} M  rate ratio ours/C = {ratio:.3f}")
+            f"C {c['collisions_per_second'] / 1e6:.3f} M  rate ratio ours/C = {ratio:.3f}  "
+            f"(best of {rounds} rounds each; per round "
+            f"{' '.join(f'{r:.3f}' for r in per_round)})")
     return results
 
 
@@ -344,6 +366,22 @@ def machine() -> dict:
             "load": os.getloadavg()}
 
 
+def _without_option(argv: list, name: str, many: bool = False) -> list:
+    """``argv`` without ``name`` and its value(s)."""
+    out, skip = [], False
+    for arg in argv:
+        if arg == name:
+            skip = True
+            continue
+        if skip and not arg.startswith("--"):
+            if not many:
+                skip = False
+            continue
+        skip = False
+        out.append(arg)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=("pme", "edmd", "step"),
@@ -352,19 +390,44 @@ def main() -> None:
     ap.add_argument("--accuracy", type=float, default=1e-4)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--omm-cutoffs", type=float, nargs="+", default=[3.0, 4.0, 5.0])
-    ap.add_argument("--steps", type=int, default=20, help="outer steps of the charged step")
+    ap.add_argument("--edmd-rounds", type=int, default=3,
+                    help="EDMD: alternations of ours and the C anchor (best of each)")
+    ap.add_argument("--steps", type=int, default=100, help="outer steps of the charged step")
     ap.add_argument("--no-pin", action="store_true",
                     help="PME: do not pin the process to one core")
     ap.add_argument("--json", type=Path, help="also write all rows to this file")
+    ap.add_argument("--same-process", action="store_true",
+                    help="run the parts in this process (default: each part in a fresh one)")
     a = ap.parse_args()
     info = machine()
     print("# " + json.dumps(info))
     print("# " + " ".join(sys.argv))
     rows = []
+    if len(a.only) > 1 and not a.same_process:
+        # each part in a fresh interpreter, so no part inherits another's memory, threads or
+        # affinity (the step measured 2.98 µs after the EDMD part in one process, 2.1–2.4
+        # alone, 13:43–13:48 UTC 2026-12-18)
+        import tempfile
+
+        for part in ("pme", "edmd", "step"):
+            if part not in a.only:
+                continue
+            argv = [arg for arg in sys.argv[1:]]
+            argv = _without_option(argv, "--only", many=True)
+            argv = _without_option(argv, "--json")
+            with tempfile.TemporaryDirectory() as tmp:
+                out = Path(tmp) / "part.json"
+                subprocess.run([sys.executable, __file__, "--only", part, "--json", str(out),
+                                *argv], check=True)
+                rows += json.loads(out.read_text())["rows"]
+        if a.json:
+            a.json.write_text(json.dumps({"machine": info, "argv": sys.argv, "rows": rows},
+                                         indent=1))
+        return
     if "pme" in a.only:
         rows += run_pme(a.sizes, a.accuracy, a.repeats, a.omm_cutoffs, pin=not a.no_pin)
     if "edmd" in a.only:
-        rows += run_edmd(max(3, a.repeats // 2))
+        rows += run_edmd(max(3, a.repeats // 2), a.edmd_rounds)
     if "step" in a.only:
         rows += run_step(a.steps)
     if a.json:
