@@ -403,6 +403,28 @@ def test_bussi_thermostat_samples_canonical_kinetic_energy():
     assert np.allclose((m[:, None] * v).sum(0), 0.0, atol=1e-10)
 
 
+def test_thermostat_target_is_the_sampled_temperature():
+    """The mean of State.temperature right after Bussi steps is the target (both over 3N − 3:
+    in 0.3.0 T was Σmv²/3N, so thermostatted runs read T (1 − 1/N) low, docs/dynamics.md
+    "Thermostat temperature offset"), and the rescaling's conditional mean is exact,
+    E[α² K] = c K + (1 − c) K̄ — which makes ⟨T⟩ − T0 = thermostat noise + τ·(its work rate)."""
+    from chargedgas.dynamics.thermostat import bussi_factor
+
+    rng = np.random.default_rng(5)
+    n = 10
+    s = State(rng.uniform(0, 5, (n, 3)), rng.normal(size=(n, 3)), 5.0, np.ones(n), np.ones(n),
+              np.zeros(n))
+    th = BussiThermostat(1.3, tau=0.0, seed=2)  # c = 0: independent canonical draws of K
+    temps = [(th.apply(s.velocities, s.masses, 0.1), s.temperature)[1] for _ in range(3000)]
+    # σ(T)/T = √(2/N_f) per draw; a 3N estimator would read 1.3·27/30 = 1.17 (≈ 25σ off)
+    assert abs(np.mean(temps) - 1.3) < 4 * 1.3 * math.sqrt(2 / 27 / 3000)
+    nf, kin, dt, tau = 27, 9.0, 0.05, 0.5
+    c = math.exp(-dt / tau)
+    a2 = np.array([bussi_factor(kin, 1.0, nf, dt, tau, rng) ** 2 for _ in range(20000)])
+    expected = c + (1 - c) * 0.5 * nf / kin
+    assert abs(a2.mean() - expected) < 4 * a2.std() / math.sqrt(a2.size)
+
+
 # ---------------------------------------------------------------------------------------
 # bad input
 # ---------------------------------------------------------------------------------------
