@@ -617,11 +617,15 @@ def test_mts_nve_drift_stays_small():
 
 
 def test_default_ewald_threads_one_below_the_parallel_size():
-    # ewald_threads = None: numba's count from PARALLEL_EWALD_MIN_N particles on, 1 below
-    from chargedgas.dynamics import integrator
+    # ewald_threads = None: numba's count from PARALLEL_MIN_N particles on, 1 below (the
+    # rule lives in Ewald, so a directly used Ewald follows it too)
+    import numba
 
-    for n, expect in ((200, 1), (integrator.PARALLEL_EWALD_MIN_N, None)):
+    from chargedgas.ewald import summation
+
+    for n, expect in ((200, 1), (summation.PARALLEL_MIN_N, numba.get_num_threads())):
         s = random_fluid(n, 0.1, seed=1)
         set_charges(s, coupling=1.0)
-        assert ChargedDynamics(s).coulomb.threads == expect
-        assert ChargedDynamics(s, ewald_threads=2).coulomb.threads == 2
+        assert ChargedDynamics(s).coulomb.call_threads() == expect
+        assert ChargedDynamics(s, ewald_threads=2).coulomb.call_threads() == \
+            min(2, numba.config.NUMBA_NUM_THREADS)

@@ -44,11 +44,6 @@ from chargedgas.state import State
 #: contact histogram: bins of width DR (in σ) from σ to σ + N_HIST·DR
 HIST_DR = 0.01
 N_HIST = 20
-#: ``ewald_threads = None`` uses numba's thread count from this N on, one thread below: an
-#: Ewald call of N < 1000 takes ≲ 2 ms, where a second thread gains ≤ 30 % on an idle
-#: machine but a parallel region can wait a whole time slice for a core another process
-#: holds (a 2-particle test: 1 s on one thread, 45 s on two under load)
-PARALLEL_EWALD_MIN_N = 1000
 
 
 #: attributes that get_checkpoint stores in their own way (or that are rebuilt)
@@ -182,11 +177,8 @@ class ChargedDynamics:
         if self.charged and coulomb is None:
             from chargedgas.ewald import Ewald
 
-            threads = opt.ewald_threads
-            if threads is None and state.n_particles < PARALLEL_EWALD_MIN_N:
-                threads = 1  # a short call: threads gain little and lose much under load
             coulomb = Ewald(self.box, charges=state.charges, accuracy=accuracy,
-                            threads=threads)
+                            threads=opt.ewald_threads)
         self.coulomb = coulomb
         self.outer_ratio = opt.outer_ratio
         self.mts_ratio = (self.outer_ratio or ratio) if self.mts else 1

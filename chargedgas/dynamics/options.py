@@ -28,7 +28,7 @@ class ChargedOptions:
     mts : multiple time stepping (r-RESPA); ``None`` = on when the outer/inner ratio is ≥ 3.
     outer_ratio : force the MTS outer/inner ratio k (``None``: the rule of ``mts_ratio``).
     ewald_threads : numba threads (and FFT workers) of the Ewald sum; ``None`` (default) =
-        numba's thread count at each call for N ≥ ``integrator.PARALLEL_EWALD_MIN_N``
+        numba's thread count at each call for N ≥ ``ewald.summation.PARALLEL_MIN_N``
         (1000), one thread below: every core of a lone process (numba's default
         NUMBA_NUM_THREADS), cores/jobs in the workers of ``study.sweep.run_sweep``'s local
         pool and 1 on other executors (``sweep._run_point`` sets it per point), so that

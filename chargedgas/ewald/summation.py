@@ -187,6 +187,12 @@ def _total_forces(f_real, f_rec, remove_mean, out, work):
     return math.sqrt(_pairwise_sum(work, 0, n) / n)
 
 
+#: ``threads=None`` uses numba's thread count from this N on, one thread below: a call of
+#: N < 1000 takes ≲ 2 ms, where a second thread gains ≤ 30 % on an idle machine but a parallel
+#: region can wait a whole time slice for a core another process holds (a 2-particle test:
+#: 1 s on one thread, 45 s on two under load)
+PARALLEL_MIN_N = 1000
+
 _POOL: list = []  # [(pid, ThreadPoolExecutor)]: the real-space helper thread of this process
 
 
@@ -262,9 +268,10 @@ class Ewald:
         growing Coulomb correlations); the call that detects the drift still used the old
         parameters.  False: parameters never change after construction/``calibrate``.
     threads : numba threads and scipy.fft workers (default: ``numba.get_num_threads()`` at
-        each call).  With SPME and ≥ 2 threads the real-space part runs on a helper thread
-        (⌊threads/2⌋ numba threads) while the mesh part runs on the others; the results do
-        not depend on the thread count (bitwise).
+        each call for N ≥ ``PARALLEL_MIN_N``, 1 below; :meth:`call_threads`).  With SPME and
+        ≥ 2 threads the real-space part runs on a helper thread (⌊threads/2⌋ numba threads)
+        while the mesh part runs on the others; the results do not depend on the thread
+        count (bitwise).
 
     The energy/forces follow the module docstring; ``parameters`` holds α, r_cut, k_max or
     (mesh, order) and the estimated errors.  The real-space part includes every pair with
@@ -462,6 +469,17 @@ class Ewald:
                 f"r_cut={p.r_cut:.6g}, {mesh})")
 
     # ----------------------------------------------------------------- evaluation
+    def call_threads(self) -> int:
+        """Threads of the next call: ``threads`` if given, else numba's current count for
+        N ≥ ``PARALLEL_MIN_N`` and 1 below; at most NUMBA_NUM_THREADS."""
+        if self.threads is not None:
+            threads = self.threads
+        elif self.n_particles >= PARALLEL_MIN_N:
+            threads = numba.get_num_threads()
+        else:
+            threads = 1
+        return min(threads, numba.config.NUMBA_NUM_THREADS)
+
     def energy_forces(self, positions, charges=None) -> tuple[float, np.ndarray]:
         """Total energy (q²/d) and forces (N, 3) (q²/d²) of the configuration."""
         x = _check_positions(positions, self.box_length)
@@ -475,7 +493,7 @@ class Ewald:
             q = self.charges
         else:
             q = _check_charges(charges, self.n_particles)
-        threads = min(self.threads or numba.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
+        threads = self.call_threads()
         prev = numba.get_num_threads()
         p = self._params
         if threads >= 2 and p.method == "spme" and _threadsafe_layer():
@@ -496,18 +514,12 @@ class Ewald:
                 if n_rec != prev:
                     numba.set_num_threads(prev)
             e_real, min_r2 = fut.result()
-            if min_r2 == 0.0:
-                raise ValueError("two particles coincide (zero separation): Coulomb energy "
-                                 "is infinite")
         else:
             if threads != prev:
                 numba.set_num_threads(threads)
             try:
                 e_real, min_r2 = real_space(x, q, self.box_length, p.alpha, p.r_cut,
                                             self._f_real, self._work)
-                if min_r2 == 0.0:
-                    raise ValueError("two particles coincide (zero separation): Coulomb "
-                                     "energy is infinite")
                 if p.method == "classic":
                     e_rec = classic_reciprocal(x, q, self.box_length, self._mvec, self._coef,
                                                p.k_max, self._f_rec)
@@ -516,6 +528,9 @@ class Ewald:
             finally:
                 if threads != prev:
                     numba.set_num_threads(prev)
+        if min_r2 == 0.0:
+            raise ValueError("two particles coincide (zero separation): Coulomb energy is "
+                             "infinite")
         q2 = float((q * q).sum())
         qsum = float(q.sum())
         volume = self.box_length**3
