@@ -258,6 +258,29 @@ def test_huge_page_arena_is_invisible(monkeypatch):
             assert np.array_equal(x, y)
 
 
+def test_lookahead_prefetch_is_invisible(monkeypatch):
+    # the one-event-ahead prefetch (normally only for >= 3 MB of hot arrays) takes the popped
+    # particle out of the tree and puts it back: the same trajectory, bit for bit, inelastic
+    # with the TC model and through a time-limited stop; and a large engine switches it on
+    import chargedgas.engine.core as core
+
+    def run(state, lookahead):
+        eng = HardSphereEngine(state, restitution=0.7, contact_duration=0.01)
+        eng.lookahead = lookahead
+        eng.advance(max_collisions=4_000)
+        eng.advance(until=eng.time + 0.5)
+        return eng
+
+    off = run(random_fluid(400, 0.25, seed=8), False)
+    on = run(random_fluid(400, 0.25, seed=8), True)
+    assert on.total_collisions == off.total_collisions and on.time == off.time
+    for x, y in zip(_arrays(off), _arrays(on), strict=True):
+        assert np.array_equal(x, y)
+    assert not off.lookahead and not HardSphereEngine(random_fluid(400, 0.25, seed=8)).lookahead
+    monkeypatch.setattr(core, "LOOKAHEAD_MIN_BYTES", 0)
+    assert HardSphereEngine(random_fluid(400, 0.25, seed=8)).lookahead
+
+
 def test_chunks_synchronize_and_checkpoint_resume_are_invisible():
     def fresh():
         return HardSphereEngine(random_fluid(300, 0.2, seed=4), restitution=0.8,

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from chargedgas.engine.prefetch import prefetch
+
 
 @njit(cache=True)
 def _leaf_time(times, j):
@@ -116,3 +118,19 @@ def keyed_tree_update(tree, keys, i, t):
         k >>= 1
         tree[k] = wi
         keys[k] = wt
+
+
+#: tree levels above the leaves whose lines :func:`keyed_tree_prefetch` requests
+PREFETCH_LEVELS = 6
+
+
+@njit(cache=True, inline="always")
+def keyed_tree_prefetch(tree, keys, i):
+    """Ask for the cache lines of the lowest tree levels on particle i's path (a hint: no
+    effect on any value).  The upper levels are few and stay cached."""
+    k = tree.shape[0] // 2 + i
+    for _ in range(PREFETCH_LEVELS):
+        prefetch(keys, k)
+        prefetch(tree, k)
+        k >>= 1
+

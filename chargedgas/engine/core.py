@@ -53,6 +53,10 @@ _HOT_ARRAYS = ("p", "ev", "tree", "keys", "head", "nxt", "prv")
 _HUGE_PAGE = 2 << 20
 #: below this total size the hot arrays stay ordinary (64-byte aligned) numpy arrays
 _ARENA_MIN_BYTES = 2 << 20
+#: from this total size of the hot arrays on (about the 2 MB L2 cache and more), the event loop
+#: requests the next event's records one event ahead (``run_events(lookahead=True)``);
+#: measured in docs/performance.md: a loss of 4–20 % at 1.9 MB, a gain of 12–30 % from 3.7 MB
+LOOKAHEAD_MIN_BYTES = 3 << 20
 
 
 def _arena(arrays: list) -> list:
@@ -185,6 +189,9 @@ class HardSphereEngine:
         for name, a in zip(_HOT_ARRAYS, _arena([getattr(self, n) for n in _HOT_ARRAYS]),
                            strict=True):
             setattr(self, name, a)
+        #: whether the event loop prefetches one event ahead (see ``loop.run_events``)
+        self.lookahead = (sum(getattr(self, n).nbytes for n in _HOT_ARRAYS)
+                          >= LOOKAHEAD_MIN_BYTES)
 
     def _drift_all(self) -> None:
         """Bring every particle to the clock (r_i += v_i (t − t_i), t_i = t)."""
@@ -304,6 +311,7 @@ class HardSphereEngine:
                 self.p, self.mass, self.ev, self.evi, self.head, self.nxt, self.prv, self.nc,
                 self.box, self.tree, self.keys, self.restitution, self.contact_duration,
                 self._clock, t_end, budget - done, max_events, acc, cnt, last_pair, self._rij,
+                self.lookahead,
             )
             if status in (REACHED_TIME, REACHED_COLLISIONS):
                 break

@@ -18,7 +18,9 @@ State of the engine (structure of arrays, owned by :class:`~chargedgas.engine.Ha
 One pass of the loop (:func:`run_events`):
 
 1. i = particle with the earliest event, t its time.  Stop if t > t_end (the clock is
-   set to t_end; no particle is touched, so stopping and continuing is invisible).
+   set to t_end; no particle is touched, so stopping and continuing is invisible).  With
+   ``lookahead`` (large systems), i leaves the tree until step 2–4 reschedules it, and the
+   records of the new earliest particle, most often the next event's, are prefetched.
 2. Cell crossing (cross_t ≤ coll_t): move i to t, into the neighbour cell (position shifted by
    ±L through a box face), compute its next crossing, and look for collisions only in the 9
    cells that just became neighbours; keep the old candidate if it is earlier (the union still
@@ -42,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from chargedgas.engine.calendar import keyed_tree_build, keyed_tree_update
+from chargedgas.engine.calendar import keyed_tree_build, keyed_tree_prefetch, keyed_tree_update
 from chargedgas.engine.cells import (
     cell_id,
     cell_insert,
@@ -53,6 +55,7 @@ from chargedgas.engine.cells import (
 )
 from chargedgas.engine.collide import effective_restitution, resolve_collision
 from chargedgas.engine.flight import drift, pair_time
+from chargedgas.engine.prefetch import prefetch
 
 #: status codes returned by :func:`run_events`
 REACHED_TIME = 0
@@ -173,7 +176,7 @@ def init_events(p, ev, evi, cellc, head, nxt, nc, box, now):
 @njit(cache=True, _nrt=False)
 def run_events(p, mass, ev, evi, head, nxt, prv, nc, box, tree, keys,
                restitution, contact_duration, clock, t_end, max_coll, max_events,
-               acc, cnt, last_pair, rij):
+               acc, cnt, last_pair, rij, lookahead):
     """Process events in time order until the next one is later than ``t_end``, ``max_coll``
     collisions or ``max_events`` events have been processed, or no event is left.
 
@@ -198,6 +201,20 @@ def run_events(p, mass, ev, evi, head, nxt, prv, nc, box, tree, keys,
             return NO_EVENTS
         if nev >= max_events:
             return REACHED_EVENTS
+        if lookahead:
+            # Take i out of the tree for the event's duration: the new root is the runner-up,
+            # which is the next event unless this one schedules an earlier one.  Its records
+            # are requested now, so that they arrive while this event is handled instead of
+            # after it (one memory latency less per event once the hot arrays outgrow the
+            # cache).  The tree ends the same: it is a function of the times alone.
+            keyed_tree_update(tree, keys, i, np.inf)
+            r = tree[1]
+            if r >= 0:
+                prefetch(ev, r)
+                prefetch(p, r)
+                prefetch(nxt, r)
+                prefetch(prv, r)
+                keyed_tree_prefetch(tree, keys, r)
         nev += 1
         cnt[4] += 1
         clock[0] = t
