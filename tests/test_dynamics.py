@@ -629,3 +629,24 @@ def test_default_ewald_threads_one_below_the_parallel_size():
         assert ChargedDynamics(s).coulomb.call_threads() == expect
         assert ChargedDynamics(s, ewald_threads=2).coulomb.call_threads() == \
             min(2, numba.config.NUMBA_NUM_THREADS)
+
+
+@pytest.mark.parametrize("mts", [False, True])
+def test_contact_histogram_is_of_the_step_end_positions(mts):
+    # the histogram is taken inside the step's last Ewald call (beside its real-space helper
+    # thread): it must count exactly the step-end configuration, as a separate pass does
+    from chargedgas.dynamics.integrator import HIST_DR, N_HIST
+
+    s = random_fluid(1000, 0.2, seed=3)
+    set_charges(s, coupling=2.0, kind="bipolar", seed=3)
+    dyn = ChargedDynamics(s, mts=mts)
+    big_h = dyn.time_step * dyn.mts_ratio
+    total = np.zeros((K.N_PAIR_TYPES, N_HIST))
+    for _ in range(6):
+        c = dyn.advance(s.time + big_h)
+        want = np.zeros((K.N_PAIR_TYPES, N_HIST))
+        K.contact_histogram_typed(s.positions, s.charges, dyn.box, dyn._nbr_start,
+                                  dyn._nbr_idx, dyn.sigma, HIST_DR * dyn.sigma, want)
+        assert np.array_equal(np.array(c.pair_histogram), want)
+        total += want
+    assert total.sum() > 0  # the test saw contacts

@@ -381,6 +381,27 @@ def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
     assert np.array_equal(ew.energy_forces(pos)[1], f1)  # the helper is free again
 
 
+def test_overlap_work_runs_once_and_changes_nothing():
+    # the caller's overlap task runs exactly once on either path (beside the real-space
+    # helper with SPME on 2 threads, after the sum on 1), the sum is unchanged, and an error
+    # in the task surfaces only after the helper has finished
+    pos, box = random_spheres(2000, 0.1, 3)
+    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
+    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    for threads in (1, 2) if numba.config.NUMBA_NUM_THREADS >= 2 else (1,):
+        ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=threads)
+        calls = []
+        e2, f2 = ew.energy_forces(pos, overlap=lambda calls=calls: calls.append(1))
+        assert calls == [1] and e2 == e1 and np.array_equal(f2, f1)
+
+        def failing():
+            raise RuntimeError("overlap task failed")
+
+        with pytest.raises(RuntimeError, match="overlap task failed"):
+            ew.energy_forces(pos, overlap=failing)
+        assert np.array_equal(ew.energy_forces(pos)[1], f1)
+
+
 # --------------------------------------------------------------------------- accuracy
 ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 

@@ -180,6 +180,12 @@ class ChargedDynamics:
             coulomb = Ewald(self.box, charges=state.charges, accuracy=accuracy,
                             threads=opt.ewald_threads)
         self.coulomb = coulomb
+        if coulomb is not None:
+            from chargedgas.ewald import Ewald
+
+            self._coulomb_takes_overlap = isinstance(coulomb, Ewald)
+        else:
+            self._coulomb_takes_overlap = False
         self.outer_ratio = opt.outer_ratio
         self.mts_ratio = (self.outer_ratio or ratio) if self.mts else 1
         # neighbour list: pairs within r_list = r_need + skin; valid while every particle stays
@@ -307,8 +313,15 @@ class ChargedDynamics:
                 self._f_start, self._f_idx = start, idx
         self.list_rebuilds += 1
 
-    def _ewald(self):
-        energy, forces = self.coulomb.energy_forces(self.state.positions, self.state.charges)
+    def _ewald(self, overlap=None):
+        # ``overlap`` goes only to our own Ewald (a caller's calculator needs no such
+        # argument); when it is not passed, the caller runs that work after the step
+        if overlap is not None and self._coulomb_takes_overlap:
+            energy, forces = self.coulomb.energy_forces(self.state.positions,
+                                                        self.state.charges, overlap=overlap)
+        else:
+            energy, forces = self.coulomb.energy_forces(self.state.positions,
+                                                        self.state.charges)
         return float(energy), np.ascontiguousarray(forces, dtype=np.float64)
 
     def short_range_forces(self) -> np.ndarray:
@@ -515,7 +528,7 @@ class ChargedDynamics:
         return math.inf, math.inf
 
     def _inner_step(self, h: float, acc_out: np.ndarray, timing: np.ndarray,
-                    tau0: float = 0.0, big_h: float = 0.0) -> None:
+                    tau0: float = 0.0, big_h: float = 0.0, overlap=None) -> None:
         st = self.state
         masses = st.masses
         acc_long = self._acc_long
@@ -580,7 +593,7 @@ class ChargedDynamics:
             if self.mts:
                 f_new = self._short()
             else:
-                self._coulomb_energy, f_new = self._ewald()
+                self._coulomb_energy, f_new = self._ewald(overlap)
             # the end kick, and the backward-difference force rate for the next step's contact
             # velocities
             K.end_kick(st.velocities, f_new, self._f_inner, masses, h, self._fdot)
@@ -597,7 +610,11 @@ class ChargedDynamics:
         timing[0] += _walltime.perf_counter() - t1
         st.time += h
 
-    def _outer_step(self, big_h: float, k: int, acc_out: np.ndarray, timing: np.ndarray) -> None:
+    def _outer_step(self, big_h: float, k: int, acc_out: np.ndarray, timing: np.ndarray,
+                    overlap=None) -> None:
+        """One outer step.  ``overlap`` (optional): work on the step-end positions, handed to
+        the step's last Ewald call to run beside its helper thread (see
+        ``Ewald.energy_forces``); it is not called if the step makes no Ewald call."""
         st = self.state
         if self.mts:
             K.kick(st.velocities, self._f_outer, st.masses, 0.5 * big_h)
@@ -605,10 +622,11 @@ class ChargedDynamics:
                               else self._zero_acc)
         h = big_h / k
         for step in range(k):
-            self._inner_step(h, acc_out, timing, step * h, big_h)
+            last = step == k - 1 and not self.mts
+            self._inner_step(h, acc_out, timing, step * h, big_h, overlap if last else None)
         if self.mts:
             t1 = _walltime.perf_counter()
-            self._coulomb_energy, f = self._ewald()
+            self._coulomb_energy, f = self._ewald(overlap)
             f_outer = f - self._f_inner
             if self.options.outer_contact_rate:
                 # backward-difference rate of the long part, for the next contacts (the
@@ -688,8 +706,23 @@ class ChargedDynamics:
         start = st.time
         rebuilds0 = self.list_rebuilds
         wall_stopped = False
+        histogram_done = [False]
+
+        def contact_histogram():
+            # the step-end positions and lists (nothing after the step's last Ewald call
+            # moves a particle or rebuilds a list; the thermostat changes velocities only)
+            K.contact_histogram_typed(st.positions, st.charges, self.box, self._nbr_start,
+                                      self._nbr_idx, self.sigma, HIST_DR * self.sigma,
+                                      hist_typed)
+            histogram_done[0] = True
+
         for s in range(n_outer):
-            self._outer_step(big_h, k, acc_out, timing)
+            histogram_done[0] = False
+            # the histogram runs inside the step's last Ewald call, while that call waits
+            # for its real-space helper thread (or after the step if it made none)
+            self._outer_step(big_h, k, acc_out, timing, contact_histogram)
+            if not histogram_done[0]:
+                contact_histogram()
             if s == n_outer - 1:
                 st.time = until  # no round-off drift of the clock across chunks
             if self._thermostat is not None:
@@ -698,9 +731,6 @@ class ChargedDynamics:
             kin[s] = st.kinetic_energy
             cou[s] = self._coulomb_energy
             temp[s] = st.temperature
-            K.contact_histogram_typed(st.positions, st.charges, self.box, self._nbr_start,
-                                      self._nbr_idx, self.sigma, HIST_DR * self.sigma,
-                                      hist_typed)
             if s < n_outer - 1 and _walltime.perf_counter() > deadline:
                 # the caller's wall cap: stop at this outer-step end
                 wall_stopped = True

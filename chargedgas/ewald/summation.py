@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import os
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -480,8 +481,16 @@ class Ewald:
             threads = 1
         return min(threads, numba.config.NUMBA_NUM_THREADS)
 
-    def energy_forces(self, positions, charges=None) -> tuple[float, np.ndarray]:
-        """Total energy (q²/d) and forces (N, 3) (q²/d²) of the configuration."""
+    def energy_forces(self, positions, charges=None, *,
+                      overlap: Callable[[], object] | None = None) -> tuple[float, np.ndarray]:
+        """Total energy (q²/d) and forces (N, 3) (q²/d²) of the configuration.
+
+        ``overlap``: optional work of the caller's, independent of this sum, called once on
+        the calling thread: with the real-space part on the helper thread, after the mesh
+        part while the helper finishes (time that thread would spend waiting); otherwise
+        after the sum.  Its result is discarded; an exception from it propagates once the
+        helper has finished.
+        """
         x = _check_positions(positions, self.box_length)
         if x.shape[0] != self.n_particles:
             raise ValueError(
@@ -509,6 +518,8 @@ class Ewald:
                 numba.set_num_threads(n_rec)
             try:
                 e_rec = self._spme(x, q, self._f_rec, workers=n_rec)
+                if overlap is not None:
+                    overlap()
             finally:
                 cf.wait([fut])  # the helper writes self._f_real: never leave it running
                 if n_rec != prev:
@@ -528,6 +539,8 @@ class Ewald:
             finally:
                 if threads != prev:
                     numba.set_num_threads(prev)
+            if overlap is not None:
+                overlap()
         if min_r2 == 0.0:
             raise ValueError("two particles coincide (zero separation): Coulomb energy is "
                              "infinite")
