@@ -133,4 +133,3 @@ def keyed_tree_prefetch(tree, keys, i):
         prefetch(keys, k)
         prefetch(tree, k)
         k >>= 1
-

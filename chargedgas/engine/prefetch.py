@@ -4,9 +4,9 @@
 2-D array) into the cache, without waiting for it and without any effect on the results: a
 hint only, and an address out of bounds is never dereferenced (no bounds check is needed).
 
-Why: the event loop's memory accesses at N ≳ 10⁵ miss the 2 MB L2 cache, and some of them
-(the tournament-tree path of the particle being rescheduled) are known one whole event before
-they are read.  Issuing them early overlaps their latency with the event's predictions.
+Why: at N ≳ 2·10⁴ the event loop's hot arrays outgrow the caches, and the records of the
+next event's particle are known (as the tree's runner-up) one whole event before they are
+read; requested early, their latency overlaps the current event (``loop.run_events``).
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ def prefetch(typingctx, arr, idx):
         i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
         i32 = ir.IntType(32)
         fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        # named by llvmlite for its pointer kind (llvm.prefetch.p0, or .p0i8 with typed
+        # pointers on older LLVM)
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p.type], fnty)
         # (address, read = 0, locality 3 = keep in all levels, data cache = 1)
         builder.call(fn, [i8p, i32(0), i32(3), i32(1)])
         return context.get_dummy_value()
