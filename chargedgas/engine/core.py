@@ -55,7 +55,8 @@ _HUGE_PAGE = 2 << 20
 _ARENA_MIN_BYTES = 2 << 20
 #: from this total size of the hot arrays on (about the 2 MB L2 cache and more), the event loop
 #: requests the next event's records one event ahead (``run_events(lookahead=True)``);
-#: measured in docs/performance.md: a loss of 4–20 % at 1.9 MB, a gain of 12–30 % from 3.7 MB
+#: measured in docs/performance.md ("One event ahead"): 0.78–0.95× at 1.9 MB, 1.01–1.12× at
+#: 3.7 MB, 1.15–1.29× at 18 MB
 LOOKAHEAD_MIN_BYTES = 3 << 20
 
 
