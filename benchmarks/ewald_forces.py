@@ -115,6 +115,8 @@ def breakdown(ew: Ewald, pos, q, repeats: int = 10) -> dict:
     perm, row_start = mesh_order(pos, box, p.mesh)
     nblk = spread_blocks(p.mesh, p.order)
     w, d, first = sp.weights(pos, perm)
+    n = pos.shape[0]
+    e_part = np.empty(n)
     scale = p.mesh / box
     parts = {
         "real": lambda: real_space(pos, q, box, p.alpha, p.r_cut, f, ew._work),
@@ -125,9 +127,11 @@ def breakdown(ew: Ewald, pos, q, repeats: int = 10) -> dict:
                            spread(w, first, q, p.mesh, p.order, grid, perm, row_start, nblk)),
         "fft": lambda: scipy.fft.irfftn(scipy.fft.rfftn(grid) * sp._g, s=grid.shape,
                                         overwrite_x=True),
-        "gather": lambda: (GATHER[p.order](w, d, first, q, scale, p.mesh, phi, f, perm)
+        "gather": lambda: (GATHER[p.order](w, d, first, q, scale, p.mesh, phi, f, perm, 0, n,
+                                           e_part)
                            if p.order in GATHER else
-                           gather(w, d, first, q, scale, p.mesh, p.order, phi, f, perm)),
+                           gather(w, d, first, q, scale, p.mesh, p.order, phi, f, perm, 0, n,
+                                  e_part)),
     }
     out = {}
     for name, fn in parts.items():
@@ -173,6 +177,7 @@ def calibrate_cost_model(n: int = 16000, nu: float = 0.1, seed: int = 0) -> None
     rows, ts = [], []
     work = np.empty((rs.N_CHUNKS, n, 3))
     f = np.zeros((n, 3))
+    e_part = np.empty(n)
     for rc in (3.0, 4.0, 5.0, 6.0):
         tab = rs.erfc_table(0.7 * rc)
         for nc, reach in rs.cell_grid_options(box, rc, n):
@@ -198,7 +203,7 @@ def calibrate_cost_model(n: int = 16000, nu: float = 0.1, seed: int = 0) -> None
         def run(sp=sp, perm=perm, rstart=rstart, nblk=nblk, phi=phi, p=p, k=k):
             w, d, first = sp.weights(pos, perm)
             SPREAD[p](w, first, q, k, sp._grid, perm, rstart, nblk)
-            GATHER[p](w, d, first, q, k / box, k, phi, f, perm)
+            GATHER[p](w, d, first, q, k / box, k, phi, f, perm, 0, n, e_part)
 
         t = best(run)
         # the grid zeroing in spread is K³ work: counted with the FFT below

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import time
 
 import numba
 import numpy as np
@@ -400,6 +401,54 @@ def test_overlap_work_runs_once_and_changes_nothing():
         with pytest.raises(RuntimeError, match="overlap task failed"):
             ew.energy_forces(pos, overlap=failing)
         assert np.array_equal(ew.energy_forces(pos)[1], f1)
+
+
+def test_gather_in_any_split_from_two_threads_is_bitwise():
+    # the SPME gather handed out in blocks (Ewald on 2 threads shares it with the real-space
+    # helper): any split of the slots, gathered from two Python threads at once, gives the
+    # forces and energy of one whole call, bit for bit
+    import threading
+
+    from chargedgas.ewald.spme import SPMEReciprocal
+    from chargedgas.ewald.summation import _SharedGather
+
+    pos, box = random_spheres(1500, 0.1, 5)
+    q = np.where(np.arange(1500) % 3 == 0, 2.0, -1.0)
+    sp = SPMEReciprocal(box, 0.8, 32, 7)
+    f1 = np.zeros((1500, 3))
+    e1 = sp(pos, q, f1)
+    for min_block in (1, 7, 256, 5000):
+        f2 = np.full((1500, 3), np.nan)
+        sp.mesh_potential(pos, q)
+        share = _SharedGather(sp, f2, min_block=min_block)
+        helper = threading.Thread(target=share.work)
+        helper.start()  # waits until the share is open
+        share.open()
+        share.work()
+        helper.join()
+        assert sp.energy() == e1 and np.array_equal(f2, f1)
+
+
+def test_failed_mesh_stage_releases_the_helper():
+    # an error before the gather is shared must not leave the helper waiting for it: the
+    # call raises (no hang) and the next call is right
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 numba threads")
+    pos, box = random_spheres(2000, 0.1, 3)
+    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
+    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=2)
+    ew.energy_forces(pos)  # the threading layer is known from here on: the shared path
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("mesh stage failed")
+
+    ew._spme.mesh_potential = broken
+    with pytest.raises(RuntimeError, match="mesh stage failed"):
+        ew.energy_forces(pos)
+    del ew._spme.mesh_potential
+    e2, f2 = ew.energy_forces(pos, overlap=lambda: time.sleep(0.05))
+    assert e2 == e1 and np.array_equal(f2, f1)
 
 
 # --------------------------------------------------------------------------- accuracy

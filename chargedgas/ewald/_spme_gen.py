@@ -77,16 +77,15 @@ def spread_{P}(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_{P}(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_{P}(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+{PAD}e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty({P}, np.int64)
         iz = np.empty({P}, np.int64)
         acc = np.empty(3 * {P})
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * {P}
             oy = ox + {P}
@@ -140,10 +139,6 @@ def gather_{P}(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 '''
 
 
@@ -190,7 +185,7 @@ def bspline_source(p: int) -> str:
 def source() -> str:
     out = HEADER.format(orders=", ".join(map(str, ORDERS)))
     for p in ORDERS:
-        out += TEMPLATE.format(P=p, P2=2 * p)
+        out += TEMPLATE.format(P=p, P2=2 * p, PAD=" " * 12)
         out += bspline_source(p)
     out += "\n\nSPREAD = {" + ", ".join(f"{p}: spread_{p}" for p in ORDERS) + "}\n"
     out += "GATHER = {" + ", ".join(f"{p}: gather_{p}" for p in ORDERS) + "}\n"

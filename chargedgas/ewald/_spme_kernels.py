@@ -57,16 +57,15 @@ def spread_4(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_4(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_4(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+            e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(4, np.int64)
         iz = np.empty(4, np.int64)
         acc = np.empty(3 * 4)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * 4
             oy = ox + 4
@@ -120,10 +119,6 @@ def gather_4(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -214,16 +209,15 @@ def spread_5(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_5(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_5(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+            e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(5, np.int64)
         iz = np.empty(5, np.int64)
         acc = np.empty(3 * 5)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * 5
             oy = ox + 5
@@ -277,10 +271,6 @@ def gather_5(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -381,16 +371,15 @@ def spread_6(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_6(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_6(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+            e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(6, np.int64)
         iz = np.empty(6, np.int64)
         acc = np.empty(3 * 6)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * 6
             oy = ox + 6
@@ -444,10 +433,6 @@ def gather_6(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -559,16 +544,15 @@ def spread_7(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_7(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_7(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+            e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(7, np.int64)
         iz = np.empty(7, np.int64)
         acc = np.empty(3 * 7)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * 7
             oy = ox + 7
@@ -622,10 +606,6 @@ def gather_7(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
@@ -749,16 +729,15 @@ def spread_8(w_all, first, charges, mesh, grid, perm, row_start, n_blocks):
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def gather_8(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
-    n = first.shape[0]
+def gather_8(w_all, d_all, first, charges, scale, mesh, phi, forces, perm, t_lo, t_hi,
+            e_part):
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(8, np.int64)
         iz = np.empty(8, np.int64)
         acc = np.empty(3 * 8)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * 8
             oy = ox + 8
@@ -812,10 +791,6 @@ def gather_8(w_all, d_all, first, charges, scale, mesh, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
 
 
 @njit(parallel=True, cache=True, nogil=True, error_model="numpy")

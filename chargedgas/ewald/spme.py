@@ -200,23 +200,22 @@ GATHER_CHUNK = 256
 
 
 @njit(parallel=True, cache=True, nogil=True)
-def gather(w_all, d_all, first, charges, scale, mesh, order, phi, forces, perm):
-    """F_i = −q_i Σ_k φ(k) ∇_i Π_d M_p(u_id − k_d); writes ``forces`` (N, 3).
-
-    Returns the energy ½ Σ_i q_i Σ_k φ(k) Π_d M_p(u_id − k_d) (= ½ Σ_k Q(k) φ(k)); ``scale``
-    = K/L (∂u/∂r).  The triple sum is contracted one axis at a time (z, then y, then x), so
-    each mesh point costs one load and two multiply-adds.  Each particle's result does not
-    depend on the chunking, and the energy is summed in particle order: the result does not
-    depend on the number of threads.
+def gather(w_all, d_all, first, charges, scale, mesh, order, phi, forces, perm, t_lo, t_hi,
+           e_part):
+    """F_i = −q_i Σ_k φ(k) ∇_i Π_d M_p(u_id − k_d) for the particles i = perm[t] of the slots
+    t_lo ≤ t < t_hi; writes those rows of ``forces`` (N, 3) and of ``e_part`` (N), the
+    energy share ½ q_i Σ_k φ(k) Π_d M_p(u_id − k_d) (Σ_i of it = ½ Σ_k Q(k) φ(k): sum it
+    with :func:`ordered_sum`); ``scale`` = K/L (∂u/∂r).  The triple sum is contracted one axis
+    at a time (z, then y, then x), so each mesh point costs one load and two multiply-adds.
+    Each particle's result does not depend on the chunking or on how the slots are split
+    between calls, so neither do the forces or the energy summed in particle order.
     """
-    n = first.shape[0]
     g = phi.reshape(-1)
-    e_part = np.empty(n)
-    n_chunks = (n + GATHER_CHUNK - 1) // GATHER_CHUNK
+    n_chunks = (t_hi - t_lo + GATHER_CHUNK - 1) // GATHER_CHUNK
     for ch in prange(n_chunks):
         iy = np.empty(order, np.int64)
         iz = np.empty(order, np.int64)
-        for t in range(ch * GATHER_CHUNK, min(n, (ch + 1) * GATHER_CHUNK)):
+        for t in range(t_lo + ch * GATHER_CHUNK, min(t_hi, t_lo + (ch + 1) * GATHER_CHUNK)):
             i = perm[t]
             ox = 3 * t * order
             oy = ox + order
@@ -267,10 +266,15 @@ def gather(w_all, d_all, first, charges, scale, mesh, order, phi, forces, perm):
             forces[i, 1] = gq * fy
             forces[i, 2] = gq * fz
             e_part[i] = 0.5 * charges[i] * e
-    energy = 0.0
-    for i in range(n):
-        energy += e_part[i]
-    return energy
+
+
+@njit(cache=True, nogil=True)
+def ordered_sum(x):
+    """Σ_i x_i in index order (the gather's energy: the same bits however it was split)."""
+    total = 0.0
+    for i in range(x.shape[0]):
+        total += x[i]
+    return total
 
 
 def bspline_moduli(mesh: int, order: int) -> np.ndarray:
@@ -320,6 +324,8 @@ class SPMEReciprocal:
         self._grid = np.zeros((self.mesh,) * 3)
         self._n_blocks = spread_blocks(self.mesh, self.order)
         self._w = self._d = self._first = None
+        self._e_part = None
+        self._staged = None
 
     def weights(self, positions, perm):
         """(w_all, d_all, first) of ``bspline_all`` (slots of ``perm``) in work arrays reused
@@ -337,8 +343,10 @@ class SPMEReciprocal:
                         self._first, perm)
         return self._w, self._d, self._first
 
-    def __call__(self, positions, charges, forces, workers: int = 1) -> float:
-        """Reciprocal energy; writes reciprocal forces (positions wrapped into [0, L))."""
+    def mesh_potential(self, positions, charges, workers: int = 1) -> None:
+        """First stage of a call: B-spline weights, the charge mesh Q and the potential
+        mesh φ = K³ IFFT[G · FFT(Q)] of these positions (wrapped into [0, L)) and charges,
+        kept for :meth:`gather_slots`."""
         perm, row_start = mesh_order(positions, self.box_length, self.mesh)
         w, d, first = self.weights(positions, perm)
         sp = SPREAD.get(self.order)
@@ -351,11 +359,38 @@ class SPMEReciprocal:
         qhat *= self._g
         # overwrite_x: qhat is scratch, which saves pocketfft a copy of the half spectrum
         phi = scipy.fft.irfftn(qhat, s=self._grid.shape, workers=workers, overwrite_x=True)
-        # E = ½ Σ_k Q(k) φ(k) = ½ Σ_i q_i φ(r_i), accumulated in the gather kernel
-        # (no BLAS call here: BLAS threads fight numba's OpenMP threads for the cores)
+        n = positions.shape[0]
+        if self._e_part is None or self._e_part.shape[0] != n:
+            self._e_part = np.empty(n)
+        self._staged = (w, d, first, charges, phi, perm)
+
+    @property
+    def n_slots(self) -> int:
+        """Slots (particles) of the staged call: :meth:`gather_slots` covers 0..n_slots."""
+        return self._staged[2].shape[0]
+
+    def gather_slots(self, t_lo: int, t_hi: int, forces) -> None:
+        """Second stage, for the particles of the mesh-order slots [t_lo, t_hi) (any split of
+        0..N over calls, from any threads at once, gives the same bits): writes their rows
+        of ``forces`` and their energy shares."""
+        w, d, first, charges, phi, perm = self._staged
+        scale = self.mesh / self.box_length
         ga = GATHER.get(self.order)
         if ga is not None:
-            return ga(w, d, first, charges, self.mesh / self.box_length, self.mesh, phi,
-                      forces, perm)
-        return gather(w, d, first, charges, self.mesh / self.box_length, self.mesh,
-                      self.order, phi, forces, perm)
+            ga(w, d, first, charges, scale, self.mesh, phi, forces, perm, t_lo, t_hi,
+               self._e_part)
+        else:
+            gather(w, d, first, charges, scale, self.mesh, self.order, phi, forces, perm,
+                   t_lo, t_hi, self._e_part)
+
+    def energy(self) -> float:
+        """E_rec = ½ Σ_k Q(k) φ(k) of the staged call, once every slot is gathered."""
+        # E = ½ Σ_i q_i φ(r_i), summed from the gather's shares (no BLAS call here: BLAS
+        # threads fight numba's OpenMP threads for the cores)
+        return ordered_sum(self._e_part)
+
+    def __call__(self, positions, charges, forces, workers: int = 1) -> float:
+        """Reciprocal energy; writes reciprocal forces (positions wrapped into [0, L))."""
+        self.mesh_potential(positions, charges, workers)
+        self.gather_slots(0, positions.shape[0], forces)
+        return self.energy()

@@ -15,6 +15,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import math
 import os
+import threading
 from collections.abc import Callable
 
 import numba
@@ -217,10 +218,61 @@ def _threadsafe_layer() -> bool:
         return False
 
 
-def _real_space_on(threads, x, q, box_length, alpha, r_cut, forces, work):
-    """``real_space`` with ``threads`` numba threads (numba's count is per Python thread)."""
+def _real_space_on(threads, x, q, box_length, alpha, r_cut, forces, work, share=None):
+    """``real_space`` with ``threads`` numba threads (numba's count is per Python thread);
+    then, with ``share`` (a :class:`_SharedGather`), a hand in the SPME gather."""
     numba.set_num_threads(threads)
-    return real_space(x, q, box_length, alpha, r_cut, forces, work)
+    result = real_space(x, q, box_length, alpha, r_cut, forces, work)
+    if share is not None:
+        share.work()
+    return result
+
+
+class _SharedGather:
+    """The SPME gather of one call, handed out in blocks of mesh-order slots to the calling
+    thread and the real-space helper, whichever is free: the helper joins when its real-space
+    sum is done, instead of idling while the calling thread gathers alone.  Blocks shrink
+    (a quarter of what is left, at least ``min_block``), so the two finish within one small
+    block of each other.  Each particle's force and energy share do not depend on the split
+    (``SPMEReciprocal.gather_slots``): the result is bitwise that of one call."""
+
+    def __init__(self, spme: SPMEReciprocal, forces: np.ndarray, min_block: int = 256):
+        self._spme = spme
+        self._forces = forces
+        self._min_block = min_block
+        self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._cancelled = False
+        self._next = 0
+        self._n = 0
+
+    def open(self) -> None:
+        """The mesh potential is staged: blocks may be gathered from now on."""
+        self._n = self._spme.n_slots
+        self._ready.set()
+
+    def close(self) -> None:
+        """Release a helper still waiting if the call failed before :meth:`open`."""
+        if not self._ready.is_set():
+            self._cancelled = True
+            self._ready.set()
+
+    def _claim(self):
+        with self._lock:
+            lo = self._next
+            if lo >= self._n:
+                return None
+            hi = min(self._n, lo + max(self._min_block, (self._n - lo) // 4))
+            self._next = hi
+        return lo, hi
+
+    def work(self) -> None:
+        """Gather blocks until none is left (after waiting for :meth:`open`)."""
+        self._ready.wait()
+        if self._cancelled:
+            return
+        while (block := self._claim()) is not None:
+            self._spme.gather_slots(block[0], block[1], self._forces)
 
 
 def _check_positions(positions, box_length: float) -> np.ndarray:
@@ -487,9 +539,9 @@ class Ewald:
 
         ``overlap``: optional work of the caller's, independent of this sum, called once on
         the calling thread: with the real-space part on the helper thread, after the mesh
-        part while the helper finishes (time that thread would spend waiting); otherwise
-        after the sum.  Its result is discarded; an exception from it propagates once the
-        helper has finished.
+        part while the helper finishes real space (time this thread would otherwise spend
+        gathering alone); otherwise after the sum.  Its result is discarded; an exception
+        from it propagates once the helper has finished.
         """
         x = _check_positions(positions, self.box_length)
         if x.shape[0] != self.n_particles:
@@ -508,23 +560,31 @@ class Ewald:
         if threads >= 2 and p.method == "spme" and _threadsafe_layer():
             # real space and the SPME mesh part are independent: real space runs on a helper
             # thread (⌊T/2⌋ numba threads) while the mesh part runs here on the rest, because
-            # the mesh part (FFTs, the K³ passes) scales poorly over threads; every kernel
-            # is thread-count independent, so the sums are bitwise those of one thread
+            # the mesh part (FFTs, the K³ passes) scales poorly over threads; the gather, last,
+            # is shared with the helper once its real space is done; every kernel is
+            # thread-count and split independent, so the sums are bitwise those of one thread
             n_real = threads // 2
+            share = _SharedGather(self._spme, self._f_rec)
             fut = _real_space_pool().submit(_real_space_on, n_real, x, q, self.box_length,
-                                            p.alpha, p.r_cut, self._f_real, self._work)
+                                            p.alpha, p.r_cut, self._f_real, self._work, share)
             n_rec = threads - n_real
             if n_rec != prev:
                 numba.set_num_threads(n_rec)
             try:
-                e_rec = self._spme(x, q, self._f_rec, workers=n_rec)
+                self._spme.mesh_potential(x, q, workers=n_rec)
+                share.open()
                 if overlap is not None:
+                    # before this thread's share of the gather: the helper, still in real
+                    # space, then takes its part of the gather when it is free
                     overlap()
+                share.work()
             finally:
-                cf.wait([fut])  # the helper writes self._f_real: never leave it running
+                share.close()
+                cf.wait([fut])  # the helper writes self._f_real, self._f_rec: never leave it
                 if n_rec != prev:
                     numba.set_num_threads(prev)
             e_real, min_r2 = fut.result()
+            e_rec = self._spme.energy()
         else:
             if threads != prev:
                 numba.set_num_threads(threads)
