@@ -47,6 +47,7 @@ import sys
 import time
 from pathlib import Path
 
+import numba.core.event
 import numpy as np
 
 import chargedgas
@@ -337,18 +338,23 @@ def run_step(steps: int, out=print, n=10_000, nu=0.1, gamma=4.0, relax=2.0):
     dyn = ChargedDynamics(s)
     h = dyn.time_step
     dyn.advance(s.time + 5 * h * dyn.mts_ratio)  # warm-up: compile, lists
-    cpu0 = time.process_time()
-    c = dyn.advance(s.time + steps * h * dyn.mts_ratio)
-    cpu = time.process_time() - cpu0
+    # numba compilations inside the timed window would be counted as step time: recorded
+    with numba.core.event.install_recorder("numba:compile") as rec:
+        cpu0 = time.process_time()
+        c = dyn.advance(s.time + steps * h * dyn.mts_ratio)
+        cpu = time.process_time() - cpu0
+    compiled = sorted({e.data["dispatcher"].py_func.__qualname__ for _, e in rec.buffer
+                       if e.is_start})
     ps = c.diagnostics["steps"] * n
     us = 1e6 * c.wall_seconds / ps
     us_cpu = 1e6 * cpu / ps
     out(f"STEP N={n} nu={nu} Gamma={gamma}  {us:.2f} us/particle-step "
-        f"(goal 2.5; ratio to goal {us / 2.5:.3f})  CPU {us_cpu:.2f} us  mts={dyn.mts}")
+        f"(goal 2.5; ratio to goal {us / 2.5:.3f})  CPU {us_cpu:.2f} us  mts={dyn.mts}  "
+        f"compiled in the timed window: {', '.join(compiled) or 'nothing'}")
     return [{"part": "step", "N": n, "nu": nu, "Gamma": gamma, "us_per_particle_step": us,
              "cpu_us_per_particle_step": us_cpu, "steps": c.diagnostics["steps"],
              "wall_seconds": c.wall_seconds, "cpu_seconds": cpu, "mts": dyn.mts,
-             "ratio_to_goal": us / 2.5}]
+             "ratio_to_goal": us / 2.5, "compiled_in_timed_window": compiled}]
 
 
 def machine() -> dict:

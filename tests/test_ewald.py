@@ -364,7 +364,7 @@ def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
     # SPME on ≥ 2 threads: real space on a helper thread beside the mesh part
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
-    from chargedgas.ewald import summation
+    from chargedgas import helper_thread
 
     pos, box = random_spheres(2000, 0.1, 3)
     q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
@@ -374,7 +374,7 @@ def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
     for _ in range(2):
         e2, f2 = ew.energy_forces(pos)
         assert e2 == e1 and np.array_equal(f2, f1)
-    assert summation._POOL and summation._POOL[0][0] == os.getpid()
+    assert helper_thread._POOL and helper_thread._POOL[0][0] == os.getpid()
     bad = pos.copy()
     bad[1] = bad[0]
     with pytest.raises(ValueError, match="coincide"):

@@ -29,6 +29,33 @@ def test_mts_lists_are_exactly_the_separate_lists(n, nu, rlist, rsub):
         np.testing.assert_array_equal(w, g)
 
 
+@pytest.mark.parametrize("n, nu, rlist, rsub", [(1000, 0.02, 5.4, 2.3), (2000, 0.15, 2.6, 1.4),
+                                                (64, 0.15, 2.4, 1.3), (300, 0.05, 5.0, 2.2)])
+@pytest.mark.parametrize("clustered", [False, True])
+def test_lists_searched_on_two_threads_are_those_of_one(n, nu, rlist, rsub, clustered):
+    # the search's slabs split between this thread and the helper, joined in order: the same
+    # lists bit for bit, also when a dense cluster overflows one half's first guess of its
+    # pair count (its retry) and for boxes too small for cells (all pairs)
+    from chargedgas.dynamics.neighbor_lists import build_lists
+
+    s = random_fluid(n, nu, seed=8)
+    pos = s.positions.copy()
+    box = s.box_length
+    if clustered:
+        pos[: n // 3] *= 0.25  # a third of the gas in 1/64 of the box, in the first slabs
+    pos[:5] -= 0.02
+    want = K.build_mts_lists(pos, box, rlist, rsub)
+    assert want[1].size > 0 and want[5].size > 0
+    for with_half in (True, False):
+        got = build_lists(pos, box, rlist, rsub, with_half=with_half, threads=2)
+        for k, (w, g) in enumerate(zip(want, got, strict=True)):
+            if not with_half and k in (2, 3):  # no half list
+                assert k == 2 or g.size == 0
+                continue
+            assert w.dtype == g.dtype
+            np.testing.assert_array_equal(w, g)
+
+
 def _dense_short_forces(pos, q, box, r_on, r_off):
     d = pos[:, None, :] - pos[None, :, :]
     d -= box * np.round(d / box)

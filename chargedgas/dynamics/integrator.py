@@ -31,11 +31,13 @@ import dataclasses
 import math
 import time as _walltime
 
+import numba
 import numpy as np
 
 from chargedgas import __version__
 from chargedgas.dynamics import kernels as K
 from chargedgas.dynamics.base import Chunk
+from chargedgas.dynamics.neighbor_lists import build_lists
 from chargedgas.dynamics.options import ChargedOptions
 from chargedgas.dynamics.thermostat import BussiThermostat
 from chargedgas.dynamics.timestep import default_time_step, mts_ratio
@@ -287,15 +289,33 @@ class ChargedDynamics:
                 "step; use more particles or a smaller time_step")
         self.skin = skin
 
+    def _list_threads(self) -> int:
+        """Threads of the pair search: those of the Ewald sum's next call (the same rule
+        without one: ``options.ewald_threads``, else numba's count from
+        ``ewald.summation.PARALLEL_MIN_N`` particles on), so that a sweep's per-point count
+        holds here too."""
+        from chargedgas.ewald.summation import PARALLEL_MIN_N, Ewald
+
+        if isinstance(self.coulomb, Ewald):
+            return self.coulomb.call_threads()
+        threads = self.options.ewald_threads
+        if threads is None:
+            threads = (numba.get_num_threads() if self.state.n_particles >= PARALLEL_MIN_N
+                       else 1)
+        return min(threads, numba.config.NUMBA_NUM_THREADS)
+
     def _rebuild(self) -> None:
         pos = self.state.positions
         self._build_pos = pos.copy()
+        # the pair search on two threads where the Ewald sum uses them (same lists)
+        threads = self._list_threads()
         if self.mts:
             # the short force visits each pair once: the j > i half, in the same order; the
             # collision list is the sub-list within r_contact + skin (one pair search for all)
             (self._f_start, self._f_idx, self._h_start, self._h_idx, self._nbr_start,
-             self._nbr_idx) = K.build_mts_lists(pos, self.box, self.r_need + self.skin,
-                                                self.r_contact + self.skin)
+             self._nbr_idx) = build_lists(pos, self.box, self.r_need + self.skin,
+                                          self.r_contact + self.skin, with_half=True,
+                                          threads=threads)
             longest = int(np.max(np.diff(self._h_start))) if self._h_idx.size else 0
             if self._short_work.shape[1] < longest:
                 self._short_work = np.empty((5, max(self.options.short_block, 2 * longest)))
@@ -303,10 +323,10 @@ class ChargedDynamics:
         else:
             if self.r_need > self.r_contact:
                 # the kink list and the collision list within it, from one pair search
-                (self._f_start, self._f_idx, self._nbr_start,
-                 self._nbr_idx) = K.build_full_and_sub_lists(pos, self.box,
-                                                             self.r_need + self.skin,
-                                                             self.r_contact + self.skin)
+                (self._f_start, self._f_idx, _, _, self._nbr_start,
+                 self._nbr_idx) = build_lists(pos, self.box, self.r_need + self.skin,
+                                              self.r_contact + self.skin, with_half=False,
+                                              threads=threads)
             else:
                 start, idx = K.build_neighbor_list(pos, self.box, self.r_need + self.skin)
                 self._nbr_start, self._nbr_idx = start, idx

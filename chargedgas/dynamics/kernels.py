@@ -1085,52 +1085,60 @@ def _neighbor_pairs(pos, box, rlist):
 
 
 @njit(cache=True)
-def _neighbor_pairs_sub(pos, box, rlist, r_sub):
-    """:func:`_neighbor_pairs` and, per pair, where the search's distance puts it against
-    ``r_sub``: 2 below r_sub²(1 − 1e-9), 0 above r_sub²(1 + 1e-9), 1 in between, as (pi, pj,
-    code, m).  The search's r² (wrapped, shifted coordinates) is within ~1e-13 of the
-    minimum-image ``_distance2`` but not bitwise equal to it: code 1 means "ask
-    ``_distance2``".  One byte per candidate, so the search slows little."""
-    n = pos.shape[0]
-    sure_in = r_sub * r_sub * (1.0 - 1e-9)
-    sure_out = r_sub * r_sub * (1.0 + 1e-9)
-    r2max = rlist * rlist
-    # half-size cells only pay when they are populated (mean occupancy ≥ 1)
+def search_grid(n, box, rlist):
+    """Cells of the pair search: (nc, reach), cells of side box/nc searched ±reach cells;
+    nc < 3: all pairs.  Half-size cells only pay when they are populated (mean occupancy
+    ≥ 1)."""
     reach = 2
     nc = int(2.0 * box // rlist)
     if nc < 5 or n / nc**3 < 1.0:
         reach = 1
         nc = int(box // rlist)
-    if nc < 3:
-        m = 0
-        for i in range(n):
-            for j in range(i + 1, n):
-                d2 = 0.0
-                for k in range(3):
-                    x = _min_image(pos[i, k] - pos[j, k], box)
-                    d2 += x * x
-                if d2 < r2max:
-                    m += 1
-        pi = np.empty(m, dtype=np.int64)
-        pj = np.empty(m, dtype=np.int64)
-        pd = np.empty(m, dtype=np.uint8)
-        m = 0
-        for i in range(n):
-            for j in range(i + 1, n):
-                d2 = 0.0
-                for k in range(3):
-                    x = _min_image(pos[i, k] - pos[j, k], box)
-                    d2 += x * x
-                if d2 < r2max:
-                    pi[m] = i
-                    pj[m] = j
-                    pd[m] = (d2 < sure_out) + (d2 < sure_in)
-                    m += 1
-        return pi, pj, pd, m
+    return nc, reach
+
+
+@njit(cache=True)
+def _all_pairs_sub(pos, box, rlist, sure_in, sure_out):
+    """:func:`_neighbor_pairs_sub` for boxes of fewer than 3 cells a side: every pair."""
+    n = pos.shape[0]
+    r2max = rlist * rlist
+    m = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d2 = 0.0
+            for k in range(3):
+                x = _min_image(pos[i, k] - pos[j, k], box)
+                d2 += x * x
+            if d2 < r2max:
+                m += 1
+    pi = np.empty(m, dtype=np.int64)
+    pj = np.empty(m, dtype=np.int64)
+    pd = np.empty(m, dtype=np.uint8)
+    m = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            d2 = 0.0
+            for k in range(3):
+                x = _min_image(pos[i, k] - pos[j, k], box)
+                d2 += x * x
+            if d2 < r2max:
+                pi[m] = i
+                pj[m] = j
+                pd[m] = (d2 < sure_out) + (d2 < sure_in)
+                m += 1
+    return pi, pj, pd, m
+
+
+@njit(cache=True)
+def cell_sort(pos, box, nc, reach):
+    """Counting sort of the particles by cell, with wrapped coordinates (mid-step rebuilds
+    see positions a little outside [0, box)): (cstart, order, xs, ys, zs, offs), the
+    particles of cell c = (cx nc + cy) nc + cz being order[cstart[c]:cstart[c+1]] at the
+    sorted coordinates xs, ys, zs of the same slots, and offs the half stencil (offsets
+    > (0, 0, 0) within ±reach, in lexicographic order)."""
+    n = pos.shape[0]
     w = box / nc
     ncell = nc * nc * nc
-    # counting sort of the particles by cell, with wrapped coordinates (mid-step rebuilds see
-    # positions a little outside [0, box))
     cell = np.empty(n, dtype=np.int64)
     cstart = np.zeros(ncell + 1, dtype=np.int64)
     wx = np.empty((n, 3))
@@ -1161,9 +1169,8 @@ def _neighbor_pairs_sub(pos, box, rlist, r_sub):
         xs[p] = wx[order[p], 0]
         ys[p] = wx[order[p], 1]
         zs[p] = wx[order[p], 2]
-    # half stencil: offsets > (0, 0, 0) in lexicographic order
     span = 2 * reach + 1
-    offs = np.empty((span * span * span, 3), dtype=np.int64)
+    offs = np.empty(((span * span * span - 1) // 2, 3), dtype=np.int64)
     no = 0
     for dx in range(-reach, reach + 1):
         for dy in range(-reach, reach + 1):
@@ -1173,63 +1180,114 @@ def _neighbor_pairs_sub(pos, box, rlist, r_sub):
                     offs[no, 1] = dy
                     offs[no, 2] = dz
                     no += 1
-    expected = 4.0 * math.pi / 3.0 * rlist**3 * n / box**3
-    cap = int(n * (0.75 * expected + 4.0)) + 16
+    return cstart, order, xs, ys, zs, offs
+
+
+@njit(cache=True, nogil=True)
+def slab_search(cx_lo, cx_hi, nc, cstart, order, xs, ys, zs, offs, box, rlist, r_sub, cap):
+    """The pairs of :func:`_slab_pairs` over the cells cx_lo ≤ cx < cx_hi, as (pi, pj, code,
+    m) with ``cap`` slots first (one retry at the exact count if they were too few).  Any
+    split of 0..nc into consecutive ranges, joined in order, gives the pairs of the whole
+    search: :func:`_neighbor_pairs_sub`, bitwise."""
+    sure_in = r_sub * r_sub * (1.0 - 1e-9)
+    sure_out = r_sub * r_sub * (1.0 + 1e-9)
     m = 0
+    pi = np.empty(0, dtype=np.int64)
+    pj = np.empty(0, dtype=np.int64)
+    pd = np.empty(0, dtype=np.uint8)
     for _attempt in range(2):
-        # every candidate is written (at slot m, or the spare slot cap once full) and kept by
-        # advancing m: no branch on the distance test, which is taken for ~1/4 of them at
-        # random
         pi = np.empty(cap + 1, dtype=np.int64)
         pj = np.empty(cap + 1, dtype=np.int64)
         pd = np.empty(cap + 1, dtype=np.uint8)
-        m = 0
-        slot = 0
-        for cx in range(nc):
-            for cy in range(nc):
-                for cz in range(nc):
-                    c = (cx * nc + cy) * nc + cz
-                    a0 = cstart[c]
-                    a1 = cstart[c + 1]
-                    for p in range(a0, a1):
-                        for q in range(p + 1, a1):
-                            x = xs[p] - xs[q]
-                            y = ys[p] - ys[q]
-                            z = zs[p] - zs[q]
-                            d2 = x * x + y * y + z * z
-                            pi[slot] = order[p]
-                            pj[slot] = order[q]
-                            pd[slot] = (d2 < sure_out) + (d2 < sure_in)
-                            m += d2 < r2max
-                            slot = min(m, cap)
-                    for o in range(no):
-                        ex, sx = _periodic_cell(cx + offs[o, 0], nc, box)
-                        ey, sy = _periodic_cell(cy + offs[o, 1], nc, box)
-                        ez, sz = _periodic_cell(cz + offs[o, 2], nc, box)
-                        c2 = (ex * nc + ey) * nc + ez
-                        b0 = cstart[c2]
-                        b1 = cstart[c2 + 1]
-                        for p in range(a0, a1):
-                            px = xs[p] - sx
-                            py = ys[p] - sy
-                            pz = zs[p] - sz
-                            for q in range(b0, b1):
-                                x = px - xs[q]
-                                y = py - ys[q]
-                                z = pz - zs[q]
-                                d2 = x * x + y * y + z * z
-                                pi[slot] = order[p]
-                                pj[slot] = order[q]
-                                pd[slot] = (d2 < sure_out) + (d2 < sure_in)
-                                m += d2 < r2max
-                                slot = min(m, cap)
+        m = _slab_pairs(cx_lo, cx_hi, nc, cstart, order, xs, ys, zs, offs, box, rlist * rlist,
+                        sure_in, sure_out, pi, pj, pd, cap)
         if m <= cap:
             break
         cap = m
     return pi, pj, pd, m
 
 
+@njit(cache=True, nogil=True)
+def _slab_pairs(cx_lo, cx_hi, nc, cstart, order, xs, ys, zs, offs, box, r2max, sure_in,
+                sure_out, pi, pj, pd, cap):
+    """The pair search over the cells cx_lo ≤ cx < cx_hi (each with the same cell and the
+    half stencil ``offs``, the periodic shift added instead of a minimum image per pair):
+    the pairs (and their r_sub codes) written to pi, pj, pd (≥ cap + 1 slots) in the order
+    of the cells, of the particles in a cell and of the stencil.  Returns the number of
+    pairs m; only min(m, cap) are written (slot cap is the spare)."""
+    m = 0
+    slot = 0
+    no = offs.shape[0]
+    # every candidate is written (at slot m, or the spare slot once full) and kept by
+    # advancing m: no branch on the distance test, which is taken for ~1/4 of them at random
+    for cx in range(cx_lo, cx_hi):
+        for cy in range(nc):
+            for cz in range(nc):
+                c = (cx * nc + cy) * nc + cz
+                a0 = cstart[c]
+                a1 = cstart[c + 1]
+                for p in range(a0, a1):
+                    for q in range(p + 1, a1):
+                        x = xs[p] - xs[q]
+                        y = ys[p] - ys[q]
+                        z = zs[p] - zs[q]
+                        d2 = x * x + y * y + z * z
+                        pi[slot] = order[p]
+                        pj[slot] = order[q]
+                        pd[slot] = (d2 < sure_out) + (d2 < sure_in)
+                        m += d2 < r2max
+                        slot = min(m, cap)
+                for o in range(no):
+                    ex, sx = _periodic_cell(cx + offs[o, 0], nc, box)
+                    ey, sy = _periodic_cell(cy + offs[o, 1], nc, box)
+                    ez, sz = _periodic_cell(cz + offs[o, 2], nc, box)
+                    c2 = (ex * nc + ey) * nc + ez
+                    b0 = cstart[c2]
+                    b1 = cstart[c2 + 1]
+                    for p in range(a0, a1):
+                        px = xs[p] - sx
+                        py = ys[p] - sy
+                        pz = zs[p] - sz
+                        for q in range(b0, b1):
+                            x = px - xs[q]
+                            y = py - ys[q]
+                            z = pz - zs[q]
+                            d2 = x * x + y * y + z * z
+                            pi[slot] = order[p]
+                            pj[slot] = order[q]
+                            pd[slot] = (d2 < sure_out) + (d2 < sure_in)
+                            m += d2 < r2max
+                            slot = min(m, cap)
+    return m
+
+
 @njit(cache=True)
+def pair_capacity(n_here, n, box, rlist):
+    """Slots for the pairs of ``n_here`` particles of a uniform gas of n (~1.5× the mean
+    count, so a retry is rare)."""
+    expected = 4.0 * math.pi / 3.0 * rlist**3 * n / box**3
+    return int(n_here * (0.75 * expected + 4.0)) + 16
+
+
+@njit(cache=True)
+def _neighbor_pairs_sub(pos, box, rlist, r_sub):
+    """:func:`_neighbor_pairs` and, per pair, where the search's distance puts it against
+    ``r_sub``: 2 below r_sub²(1 − 1e-9), 0 above r_sub²(1 + 1e-9), 1 in between, as (pi, pj,
+    code, m).  The search's r² (wrapped, shifted coordinates) is within ~1e-13 of the
+    minimum-image ``_distance2`` but not bitwise equal to it: code 1 means "ask
+    ``_distance2``".  One byte per candidate, so the search slows little."""
+    n = pos.shape[0]
+    sure_in = r_sub * r_sub * (1.0 - 1e-9)
+    sure_out = r_sub * r_sub * (1.0 + 1e-9)
+    nc, reach = search_grid(n, box, rlist)
+    if nc < 3:
+        return _all_pairs_sub(pos, box, rlist, sure_in, sure_out)
+    cstart, order, xs, ys, zs, offs = cell_sort(pos, box, nc, reach)
+    return slab_search(0, nc, nc, cstart, order, xs, ys, zs, offs, box, rlist, r_sub,
+                       pair_capacity(n, n, box, rlist))
+
+
+@njit(cache=True, nogil=True)
 def _pairs_to_csr(n, pi, pj, m):
     """Full CSR list of the pairs (each twice), row i in the order of the pairs."""
     start = np.zeros(n + 1, dtype=np.int64)
@@ -1271,7 +1329,8 @@ def build_mts_lists(pos, box, rlist, r_sub):
     closer than ``r_sub`` (:func:`filter_neighbor_list`), each exactly (entries and order) as
     those functions give them, as (start, idx, h_start, h_idx, s_start, s_idx).  Why: the
     two extra passes over the full list cost half as much as the search itself."""
-    return _build_lists(pos, box, rlist, r_sub, True)
+    pi, pj, code, m = _neighbor_pairs_sub(pos, box, rlist, r_sub)
+    return lists_from_pairs(pos, box, r_sub, pi, pj, code, m, True)
 
 
 @njit(cache=True)
@@ -1279,15 +1338,18 @@ def build_full_and_sub_lists(pos, box, rlist, r_sub):
     """:func:`build_mts_lists` without the half list (single stepping has no use for it):
     (start, idx, s_start, s_idx), entries and order exactly those of the full and sub-lists
     there."""
-    start, idx, _, _, s_start, s_idx = _build_lists(pos, box, rlist, r_sub, False)
+    pi, pj, code, m = _neighbor_pairs_sub(pos, box, rlist, r_sub)
+    start, idx, _, _, s_start, s_idx = lists_from_pairs(pos, box, r_sub, pi, pj, code, m,
+                                                        False)
     return start, idx, s_start, s_idx
 
 
-@njit(cache=True)
-def _build_lists(pos, box, rlist, r_sub, with_half):
-    """:func:`build_mts_lists`; the half list only if ``with_half`` (else empty arrays)."""
+@njit(cache=True, nogil=True)
+def lists_from_pairs(pos, box, r_sub, pi, pj, code, m, with_half):
+    """The lists of :func:`build_mts_lists` from the search's pairs (pi, pj, code, m of
+    :func:`_neighbor_pairs_sub`): (start, idx, h_start, h_idx, s_start, s_idx), the half
+    list only if ``with_half`` (else empty arrays)."""
     n = pos.shape[0]
-    pi, pj, code, m = _neighbor_pairs_sub(pos, box, rlist, r_sub)
     start, idx = _pairs_to_csr(n, pi, pj, m)
     r2sub = r_sub * r_sub
     keep = np.zeros(m, dtype=np.bool_)

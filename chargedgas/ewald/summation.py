@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
-import os
 import threading
 from collections.abc import Callable
 
@@ -26,6 +25,7 @@ from chargedgas.ewald.classic import classic_reciprocal, half_space_kvectors, ks
 from chargedgas.ewald.realspace import N_CHUNKS, real_space
 from chargedgas.ewald.spme import SPMEReciprocal
 from chargedgas.ewald.tuning import EwaldParameters
+from chargedgas.helper_thread import helper_pool
 
 METHODS = ("auto", "classic", "spme")
 ACCURACY_RANGE = (1e-12, 1e-1)
@@ -194,19 +194,6 @@ def _total_forces(f_real, f_rec, remove_mean, out, work):
 #: region can wait a whole time slice for a core another process holds (a 2-particle test:
 #: 1 s on one thread, 45 s on two under load)
 PARALLEL_MIN_N = 1000
-
-_POOL: list = []  # [(pid, ThreadPoolExecutor)]: the real-space helper thread of this process
-
-
-def _real_space_pool() -> cf.ThreadPoolExecutor:
-    """One helper thread per process for the real-space part (re-made after a fork, whose
-    child has the pool object but not its thread)."""
-    pid = os.getpid()
-    if not _POOL or _POOL[0][0] != pid:
-        _POOL[:] = [(pid, cf.ThreadPoolExecutor(max_workers=1,
-                                                thread_name_prefix="chargedgas-ewald-real"))]
-    return _POOL[0][1]
-
 
 def _threadsafe_layer() -> bool:
     """True once numba's threading layer is known to allow parallel kernels launched from two
@@ -565,8 +552,8 @@ class Ewald:
             # thread-count and split independent, so the sums are bitwise those of one thread
             n_real = threads // 2
             share = _SharedGather(self._spme, self._f_rec)
-            fut = _real_space_pool().submit(_real_space_on, n_real, x, q, self.box_length,
-                                            p.alpha, p.r_cut, self._f_real, self._work, share)
+            fut = helper_pool().submit(_real_space_on, n_real, x, q, self.box_length, p.alpha,
+                                       p.r_cut, self._f_real, self._work, share)
             n_rec = threads - n_real
             if n_rec != prev:
                 numba.set_num_threads(n_rec)
