@@ -27,7 +27,8 @@ class ChargedOptions:
         error at 1e-3, so the looser outer call costs no accuracy (docs/performance.md).
     mts : multiple time stepping (r-RESPA); ``None`` = on when the outer/inner ratio is ≥ 3.
     outer_ratio : force the MTS outer/inner ratio k (``None``: the rule of ``mts_ratio``).
-    ewald_threads : numba threads (and FFT workers) of the Ewald sum; ``None`` (default) =
+    ewald_threads : numba threads (and FFT workers) of the Ewald sum, and from 2 on the
+        neighbour-list search on two threads; ``None`` (default) =
         numba's thread count at each call for N ≥ ``ewald.summation.PARALLEL_MIN_N``
         (1000), one thread below: every core of a lone process (numba's default
         NUMBA_NUM_THREADS), cores/jobs in the workers of ``study.sweep.run_sweep``'s local
