@@ -360,15 +360,22 @@ def test_results_independent_of_thread_count():
         assert np.array_equal(out[0][1], out[1][1])
 
 
+def _ion_gas_and_its_one_thread_sum():
+    """2000 alternating ±1 charges at ν = 0.1 and their SPME sum on one thread (the bits the
+    two-thread paths must reproduce)."""
+    pos, box = random_spheres(2000, 0.1, 3)
+    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
+    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    return pos, box, q, e1, f1
+
+
 def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
     # SPME on ≥ 2 threads: real space on a helper thread beside the mesh part
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
     from chargedgas import helper_thread
 
-    pos, box = random_spheres(2000, 0.1, 3)
-    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
-    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    pos, box, q, e1, f1 = _ion_gas_and_its_one_thread_sum()
     ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=2)
     assert ew.parameters.r_cut < box / 3  # the cell kernel, not the image sum
     for _ in range(2):
@@ -386,9 +393,7 @@ def test_overlap_work_runs_once_and_changes_nothing():
     # the caller's overlap task runs exactly once on either path (beside the real-space
     # helper with SPME on 2 threads, after the sum on 1), the sum is unchanged, and an error
     # in the task surfaces only after the helper has finished
-    pos, box = random_spheres(2000, 0.1, 3)
-    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
-    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    pos, box, q, e1, f1 = _ion_gas_and_its_one_thread_sum()
     for threads in (1, 2) if numba.config.NUMBA_NUM_THREADS >= 2 else (1,):
         ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=threads)
         calls = []
@@ -434,9 +439,7 @@ def test_failed_mesh_stage_releases_the_helper():
     # call raises (no hang) and the next call is right
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
-    pos, box = random_spheres(2000, 0.1, 3)
-    q = np.where(np.arange(2000) % 2 == 0, 1.0, -1.0)
-    e1, f1 = Ewald(box, q, accuracy=1e-4, method="spme", threads=1).energy_forces(pos)
+    pos, box, q, e1, f1 = _ion_gas_and_its_one_thread_sum()
     ew = Ewald(box, q, accuracy=1e-4, method="spme", threads=2)
     ew.energy_forces(pos)  # the threading layer is known from here on: the shared path
 

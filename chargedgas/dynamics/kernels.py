@@ -1105,22 +1105,14 @@ def _all_pairs_sub(pos, box, rlist, sure_in, sure_out):
     m = 0
     for i in range(n):
         for j in range(i + 1, n):
-            d2 = 0.0
-            for k in range(3):
-                x = _min_image(pos[i, k] - pos[j, k], box)
-                d2 += x * x
-            if d2 < r2max:
-                m += 1
+            m += _distance2(pos, i, j, box) < r2max
     pi = np.empty(m, dtype=np.int64)
     pj = np.empty(m, dtype=np.int64)
     pd = np.empty(m, dtype=np.uint8)
     m = 0
     for i in range(n):
         for j in range(i + 1, n):
-            d2 = 0.0
-            for k in range(3):
-                x = _min_image(pos[i, k] - pos[j, k], box)
-                d2 += x * x
+            d2 = _distance2(pos, i, j, box)
             if d2 < r2max:
                 pi[m] = i
                 pj[m] = j
