@@ -381,6 +381,11 @@ def test_concurrent_real_space_is_bitwise_and_reports_overlaps():
     for _ in range(2):
         e2, f2 = ew.energy_forces(pos)
         assert e2 == e1 and np.array_equal(f2, f1)
+    from chargedgas.ewald.summation import _threadsafe_layer
+
+    if not _threadsafe_layer():
+        pytest.skip("numba's threading layer (workqueue) runs parallel kernels from one "
+                    "Python thread only: no helper thread here")
     assert helper_thread._POOL and helper_thread._POOL[0][0] == os.getpid()
     bad = pos.copy()
     bad[1] = bad[0]
@@ -422,6 +427,11 @@ def test_gather_in_any_split_from_two_threads_is_bitwise():
     sp = SPMEReciprocal(box, 0.8, 32, 7)
     f1 = np.zeros((1500, 3))
     e1 = sp(pos, q, f1)
+    from chargedgas.ewald.summation import _threadsafe_layer
+
+    if not _threadsafe_layer():  # known from here on: sp ran parallel kernels
+        pytest.skip("numba's threading layer (workqueue) runs parallel kernels from one "
+                    "Python thread only; Ewald then does not share the gather")
     for min_block in (1, 7, 256, 5000):
         f2 = np.full((1500, 3), np.nan)
         sp.mesh_potential(pos, q)
