@@ -10,7 +10,10 @@ from chargedgas.state import State, random_fluid
 
 @pytest.mark.parametrize(
     "n,nu", [(200, 0.01), (500, 0.1), (1000, 0.3), (1000, 0.45), (300, 0.45), (2, 0.001),
-             (37, 0.3), (4096, 0.49)]
+             (37, 0.3),
+             # the densest case is a 7 s melt: with the long runs (the default suite keeps
+             # N = 1000 at ν = 0.45 and stays under its 5-minute budget)
+             pytest.param(4096, 0.49, marks=pytest.mark.slow)]
 )
 def test_random_fluid_is_a_valid_fluid(n, nu):
     s = random_fluid(n, nu, temperature=1.7, seed=3)
