@@ -1325,17 +1325,6 @@ def build_mts_lists(pos, box, rlist, r_sub):
     return lists_from_pairs(pos, box, r_sub, pi, pj, code, m, True)
 
 
-@njit(cache=True)
-def build_full_and_sub_lists(pos, box, rlist, r_sub):
-    """:func:`build_mts_lists` without the half list (single stepping has no use for it):
-    (start, idx, s_start, s_idx), entries and order exactly those of the full and sub-lists
-    there."""
-    pi, pj, code, m = _neighbor_pairs_sub(pos, box, rlist, r_sub)
-    start, idx, _, _, s_start, s_idx = lists_from_pairs(pos, box, r_sub, pi, pj, code, m,
-                                                        False)
-    return start, idx, s_start, s_idx
-
-
 @njit(cache=True, nogil=True)
 def lists_from_pairs(pos, box, r_sub, pi, pj, code, m, with_half):
     """The lists of :func:`build_mts_lists` from the search's pairs (pi, pj, code, m of
